@@ -1,0 +1,11 @@
+"""pms: modelling and H-infinity composite control of piezoelectric micro-displacement systems.
+
+Units everywhere: displacement in µm, voltage in V, time in s; frequencies in Hz at the
+user-facing API and rad/s inside transfer functions.
+"""
+
+from pms import _core
+
+__version__ = _core.__version__
+
+__all__ = ["__version__"]
