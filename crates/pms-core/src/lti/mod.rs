@@ -1,1 +1,146 @@
-//! (placeholder: filled in by its issue)
+//! Linear time-invariant steppers (issue 3): a biquad cascade ([`sos`]) and a dense SISO
+//! state-space stepper ([`statespace`]).
+//!
+//! Both keep their coefficients apart from their state, live in fixed-size arrays (no heap, so
+//! they work without `alloc` and never allocate in a step), follow the `scipy.signal.lfilter` /
+//! `dlsim` convention (`y[k]` is produced from `x[k]` and the state before it, then the state
+//! advances) and implement [`Lookahead`] so that a closed loop or an anti-windup scheme can look
+//! at the output before committing to a state update.
+pub mod sos;
+pub mod statespace;
+
+pub use sos::{Biquad, Sos, SosCoeffs, SosState, MAX_SECTIONS};
+pub use statespace::{StateSpace, StateSpaceCoeffs, StateSpaceState, MAX_ORDER};
+
+use crate::Process;
+
+/// Why a set of coefficients was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LtiError {
+    /// A coefficient is NaN or infinite.
+    NonFinite,
+    /// A section has a0 = 0 (cannot normalise).
+    ZeroA0,
+    /// No sections / zero order.
+    Empty,
+    /// More sections than [`MAX_SECTIONS`] or order above [`MAX_ORDER`].
+    TooLarge,
+    /// Array lengths do not agree with the order.
+    Shape,
+    /// A pole lies outside the unit circle (beyond the tolerance [`POLE_TOLERANCE`]).
+    Unstable,
+}
+
+impl core::fmt::Display for LtiError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let s = match self {
+            LtiError::NonFinite => "coefficients must be finite",
+            LtiError::ZeroA0 => "a section has a0 = 0",
+            LtiError::Empty => "the filter has no sections / order 0",
+            LtiError::TooLarge => "too many sections or too high an order",
+            LtiError::Shape => "array shapes do not match the order",
+            LtiError::Unstable => "a pole lies outside the unit circle",
+        };
+        f.write_str(s)
+    }
+}
+
+/// Poles with |p| ≤ 1 + `POLE_TOLERANCE` are accepted: poles *on* the unit circle are legitimate
+/// (a PID integrator is a pole at z = 1, computed to within a few ulp).
+pub const POLE_TOLERANCE: f64 = 1e-9;
+
+/// An LTI block whose next output can be computed without advancing it.
+///
+/// `process(x)` ≡ `{ let y = self.peek(x); self.advance(x); y }`. A closed loop reads the plant's
+/// output with `peek` before it knows the input (valid when [`feedthrough`](Self::feedthrough)
+/// is 0), and conditional integration restores a saved state.
+pub trait Lookahead: Process<f64> {
+    /// The state, small and `Copy`, so anti-windup can save and restore it without allocating.
+    type State: Copy;
+    /// y[k] for input `x` from the current state, without changing it.
+    fn peek(&self, x: f64) -> f64;
+    /// Advance the state with input `x` (what `process` does apart from the output).
+    fn advance(&mut self, x: f64);
+    /// Direct feedthrough D = ∂y[k]/∂x[k].
+    fn feedthrough(&self) -> f64;
+    /// A copy of the state.
+    fn save(&self) -> Self::State;
+    /// Put back a state taken with [`save`](Self::save).
+    fn restore(&mut self, s: &Self::State);
+    /// Back to the zero state.
+    fn reset(&mut self);
+}
+
+/// Either kind of LTI stepper, for callers (the Python bindings) that pick at run time.
+#[derive(Clone, Debug)]
+pub enum Lti {
+    /// A biquad cascade.
+    Sos(Sos),
+    /// A dense state-space model.
+    StateSpace(StateSpace),
+}
+
+/// The state of either kind.
+#[derive(Clone, Copy, Debug)]
+pub enum LtiState {
+    /// See [`SosState`].
+    Sos(SosState),
+    /// See [`StateSpaceState`].
+    StateSpace(StateSpaceState),
+}
+
+impl Process<f64> for Lti {
+    #[inline]
+    fn process(&mut self, x: f64) -> f64 {
+        match self {
+            Lti::Sos(f) => f.process(x),
+            Lti::StateSpace(f) => f.process(x),
+        }
+    }
+}
+
+impl Lookahead for Lti {
+    type State = LtiState;
+    #[inline]
+    fn peek(&self, x: f64) -> f64 {
+        match self {
+            Lti::Sos(f) => f.peek(x),
+            Lti::StateSpace(f) => f.peek(x),
+        }
+    }
+    #[inline]
+    fn advance(&mut self, x: f64) {
+        match self {
+            Lti::Sos(f) => f.advance(x),
+            Lti::StateSpace(f) => f.advance(x),
+        }
+    }
+    fn feedthrough(&self) -> f64 {
+        match self {
+            Lti::Sos(f) => f.feedthrough(),
+            Lti::StateSpace(f) => f.feedthrough(),
+        }
+    }
+    #[inline]
+    fn save(&self) -> LtiState {
+        match self {
+            Lti::Sos(f) => LtiState::Sos(f.save()),
+            Lti::StateSpace(f) => LtiState::StateSpace(f.save()),
+        }
+    }
+    #[inline]
+    fn restore(&mut self, s: &LtiState) {
+        match (self, s) {
+            (Lti::Sos(f), LtiState::Sos(s)) => f.restore(s),
+            (Lti::StateSpace(f), LtiState::StateSpace(s)) => f.restore(s),
+            // A state of the other kind cannot come from this object's `save`.
+            _ => {}
+        }
+    }
+    fn reset(&mut self) {
+        match self {
+            Lti::Sos(f) => Lookahead::reset(f),
+            Lti::StateSpace(f) => Lookahead::reset(f),
+        }
+    }
+}

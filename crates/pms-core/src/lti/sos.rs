@@ -1,0 +1,307 @@
+//! Biquad cascade (second-order sections) in transposed direct form II.
+//!
+//! Rows come in scipy's layout `[b0 b1 b2 a0 a1 a2]` and are normalised by `a0`.
+//!
+//! Why DF2T: it is the structure `scipy.signal.sosfilt` uses, so a design checked in Python is
+//! reproduced here to rounding; it needs two states per section (DF1 needs four); and — unlike
+//! plain direct form II, whose internal signal x/A(z) has a DC gain of 1/((1−p₁)(1−p₂)) ≈ 1e12 for
+//! the plant's creep poles at 1 − 7e-7 — its states stay of the size of the section's input and
+//! output (s₁ ≈ y − b₀x), so nothing large is formed and cancelled. A creep zero/pole pair placed
+//! in one section has a DC gain near 1 and its rounding noise, integrated by the near-unity pole,
+//! stays around √(1/(1−p²))·ε·|y| ≈ 1e-12 relative in f64. In f32 (firmware) that factor makes
+//! ε ≈ 6e-8 useless: there use a delta-operator form or keep the creep sections in f64.
+//! (DF1's advantage, glitch-free coefficient changes at run time, is not needed here: the
+//! coefficients are fixed once designed.)
+use super::{Lookahead, LtiError, POLE_TOLERANCE};
+use crate::Process;
+
+/// Most sections a cascade may have (order 32, the same as [`super::MAX_ORDER`]).
+pub const MAX_SECTIONS: usize = 16;
+
+/// One normalised section: y = (b0 + b1 z⁻¹ + b2 z⁻²) / (1 + a1 z⁻¹ + a2 z⁻²) x.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Biquad {
+    /// Numerator b0, b1, b2 (after division by a0).
+    pub b: [f64; 3],
+    /// Denominator a1, a2 (after division by a0; a0 = 1 implied).
+    pub a: [f64; 2],
+}
+
+impl Biquad {
+    /// Normalise a scipy row `[b0 b1 b2 a0 a1 a2]`.
+    pub fn from_row(row: &[f64; 6]) -> Result<Self, LtiError> {
+        if row.iter().any(|v| !v.is_finite()) {
+            return Err(LtiError::NonFinite);
+        }
+        let a0 = row[3];
+        if a0 == 0.0 {
+            return Err(LtiError::ZeroA0);
+        }
+        let s = Biquad {
+            b: [row[0] / a0, row[1] / a0, row[2] / a0],
+            a: [row[4] / a0, row[5] / a0],
+        };
+        // Division by a tiny a0 can overflow.
+        if s.b.iter().chain(s.a.iter()).any(|v| !v.is_finite()) {
+            return Err(LtiError::NonFinite);
+        }
+        Ok(s)
+    }
+
+    /// The normalised row `[b0 b1 b2 1 a1 a2]`.
+    pub fn row(&self) -> [f64; 6] {
+        [self.b[0], self.b[1], self.b[2], 1.0, self.a[0], self.a[1]]
+    }
+
+    /// Largest pole modulus: roots of z² + a1 z + a2, in the cancellation-free form.
+    pub fn pole_radius(&self) -> f64 {
+        let [a1, a2] = self.a;
+        let d = a1 * a1 - 4.0 * a2;
+        if d < 0.0 {
+            // Complex pair: |p|² = p·p̄ = a2.
+            return libm::sqrt(a2);
+        }
+        // Real roots: r1 = (−a1 − sign(a1)√d)/2 has no cancellation, r2 = a2 / r1.
+        let sq = libm::sqrt(d);
+        let r1 = if a1 >= 0.0 {
+            -0.5 * (a1 + sq)
+        } else {
+            0.5 * (sq - a1)
+        };
+        if r1 == 0.0 {
+            return 0.0; // a1 = a2 = 0: both poles at the origin
+        }
+        let r2 = a2 / r1;
+        libm::fabs(r1).max(libm::fabs(r2))
+    }
+
+    /// One DF2T step with an explicit state; returns y and the next state.
+    #[inline(always)]
+    fn step(&self, s: [f64; 2], x: f64) -> (f64, [f64; 2]) {
+        let y = self.b[0] * x + s[0];
+        let s0 = self.b[1] * x - self.a[0] * y + s[1];
+        let s1 = self.b[2] * x - self.a[1] * y;
+        (y, [s0, s1])
+    }
+}
+
+/// The coefficients of a cascade of up to [`MAX_SECTIONS`] sections (fixed storage, `Copy`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SosCoeffs {
+    n: usize,
+    sections: [Biquad; MAX_SECTIONS],
+}
+
+impl SosCoeffs {
+    /// Build from scipy rows; checks finiteness, a0 ≠ 0, count and stability
+    /// (every pole |p| ≤ 1 + [`POLE_TOLERANCE`]; poles on the unit circle are allowed).
+    pub fn new(rows: &[[f64; 6]]) -> Result<Self, LtiError> {
+        if rows.is_empty() {
+            return Err(LtiError::Empty);
+        }
+        if rows.len() > MAX_SECTIONS {
+            return Err(LtiError::TooLarge);
+        }
+        let mut sections = [Biquad::default(); MAX_SECTIONS];
+        for (dst, row) in sections.iter_mut().zip(rows) {
+            *dst = Biquad::from_row(row)?;
+        }
+        let c = SosCoeffs {
+            n: rows.len(),
+            sections,
+        };
+        if c.pole_radius() > 1.0 + POLE_TOLERANCE {
+            return Err(LtiError::Unstable);
+        }
+        Ok(c)
+    }
+
+    /// The sections in use.
+    pub fn sections(&self) -> &[Biquad] {
+        &self.sections[..self.n]
+    }
+
+    /// Number of sections.
+    pub fn n_sections(&self) -> usize {
+        self.n
+    }
+
+    /// Largest pole modulus over all sections.
+    pub fn pole_radius(&self) -> f64 {
+        self.sections()
+            .iter()
+            .map(Biquad::pole_radius)
+            .fold(0.0, f64::max)
+    }
+
+    /// Direct feedthrough: the product of the b0.
+    pub fn feedthrough(&self) -> f64 {
+        self.sections().iter().map(|s| s.b[0]).product()
+    }
+}
+
+/// The state of a cascade: two DF2T registers per section.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SosState {
+    s: [[f64; 2]; MAX_SECTIONS],
+}
+
+impl Default for SosState {
+    fn default() -> Self {
+        SosState {
+            s: [[0.0; 2]; MAX_SECTIONS],
+        }
+    }
+}
+
+impl SosState {
+    /// The registers of the first `n` sections.
+    pub fn registers(&self, n: usize) -> &[[f64; 2]] {
+        &self.s[..n]
+    }
+}
+
+impl crate::process::SplitProcess<SosState> for SosCoeffs {
+    #[inline]
+    fn process(&self, state: &mut SosState, x: f64) -> f64 {
+        let mut v = x;
+        for (sec, s) in self.sections().iter().zip(state.s.iter_mut()) {
+            let (y, next) = sec.step(*s, v);
+            *s = next;
+            v = y;
+        }
+        v
+    }
+}
+
+impl SosCoeffs {
+    /// The output for `x` from `state`, without changing it.
+    #[inline]
+    pub fn peek(&self, state: &SosState, x: f64) -> f64 {
+        let mut v = x;
+        for (sec, s) in self.sections().iter().zip(state.s.iter()) {
+            v = sec.b[0] * v + s[0];
+        }
+        v
+    }
+}
+
+/// A cascade with its own state (coefficients + state).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sos {
+    /// The coefficients.
+    pub coeffs: SosCoeffs,
+    /// The state.
+    pub state: SosState,
+}
+
+impl Sos {
+    /// A cascade at rest; see [`SosCoeffs::new`].
+    pub fn new(rows: &[[f64; 6]]) -> Result<Self, LtiError> {
+        Ok(Sos {
+            coeffs: SosCoeffs::new(rows)?,
+            state: SosState::default(),
+        })
+    }
+
+    /// Back to rest.
+    pub fn reset(&mut self) {
+        self.state = SosState::default();
+    }
+}
+
+impl Process<f64> for Sos {
+    #[inline]
+    fn process(&mut self, x: f64) -> f64 {
+        crate::process::SplitProcess::process(&self.coeffs, &mut self.state, x)
+    }
+}
+
+impl Lookahead for Sos {
+    type State = SosState;
+    #[inline]
+    fn peek(&self, x: f64) -> f64 {
+        self.coeffs.peek(&self.state, x)
+    }
+    #[inline]
+    fn advance(&mut self, x: f64) {
+        let _ = Process::process(self, x);
+    }
+    fn feedthrough(&self) -> f64 {
+        self.coeffs.feedthrough()
+    }
+    #[inline]
+    fn save(&self) -> SosState {
+        self.state
+    }
+    #[inline]
+    fn restore(&mut self, s: &SosState) {
+        self.state = *s;
+    }
+    fn reset(&mut self) {
+        Sos::reset(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pole_radius_cases() {
+        let sec = |a1: f64, a2: f64| Biquad {
+            b: [1.0, 0.0, 0.0],
+            a: [a1, a2],
+        };
+        assert_eq!(sec(0.0, 0.0).pole_radius(), 0.0);
+        assert!((sec(-0.5, 0.0).pole_radius() - 0.5).abs() < 1e-15);
+        // (z − 0.9)(z − 0.2) = z² − 1.1 z + 0.18
+        assert!((sec(-1.1, 0.18).pole_radius() - 0.9).abs() < 1e-15);
+        // complex pair of radius 0.95
+        assert!((sec(-1.0, 0.9025).pole_radius() - 0.95).abs() < 1e-15);
+        // integrator on the unit circle and a creep pole
+        assert_eq!(sec(-1.0, 0.0).pole_radius(), 1.0);
+        assert!((sec(-(1.0 - 7e-7), 0.0).pole_radius() - (1.0 - 7e-7)).abs() < 1e-18);
+        // (z − 1.2)(z + 0.1)
+        assert!((sec(-1.1, -0.12).pole_radius() - 1.2).abs() < 1e-14);
+    }
+
+    #[test]
+    fn rejects_bad_rows() {
+        assert_eq!(SosCoeffs::new(&[]), Err(LtiError::Empty));
+        assert_eq!(
+            SosCoeffs::new(&[[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]]),
+            Err(LtiError::ZeroA0)
+        );
+        assert_eq!(
+            SosCoeffs::new(&[[f64::NAN, 0.0, 0.0, 1.0, 0.0, 0.0]]),
+            Err(LtiError::NonFinite)
+        );
+        assert_eq!(
+            SosCoeffs::new(&[[1.0, 0.0, 0.0, 1.0, -2.1, 1.1]]),
+            Err(LtiError::Unstable)
+        );
+        let rows = [[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]; MAX_SECTIONS + 1];
+        assert_eq!(SosCoeffs::new(&rows), Err(LtiError::TooLarge));
+        // normalisation by a0
+        let c = SosCoeffs::new(&[[2.0, 4.0, 6.0, 2.0, -1.0, 0.5]]).unwrap();
+        assert_eq!(c.sections()[0].row(), [1.0, 2.0, 3.0, 1.0, -0.5, 0.25]);
+    }
+
+    #[test]
+    fn peek_then_advance_equals_process() {
+        let rows = [
+            [0.3, 0.2, 0.1, 1.0, -0.5, 0.2],
+            [1.0, -0.9, 0.0, 1.0, -0.99, 0.0],
+        ];
+        let mut a = Sos::new(&rows).unwrap();
+        let mut b = a;
+        for k in 0..50 {
+            let x = libm::sin(k as f64 * 0.3);
+            let yp = b.peek(x);
+            b.advance(x);
+            assert_eq!(a.process(x), yp);
+        }
+        assert_eq!(a, b);
+    }
+}
