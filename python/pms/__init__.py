@@ -5,7 +5,8 @@ user-facing API and rad/s inside transfer functions.
 """
 
 from pms import _core
+from pms._core import SosFilter, StateSpaceFilter
 
 __version__ = _core.__version__
 
-__all__ = ["__version__"]
+__all__ = ["SosFilter", "StateSpaceFilter", "__version__"]
