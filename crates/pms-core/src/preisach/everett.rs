@@ -391,3 +391,50 @@ impl Everett<alloc::sync::Arc<[f64]>> {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cumulative_sums_count_relays() {
+        // n = 2: w = [[1, 0], [2, 3]]; C[P][Q] = Σ_{i<P, j≥Q} w.
+        let w = [1.0, 0.0, 2.0, 3.0];
+        let mut c = [0.0; 9];
+        fill_cumulative(&w, 2, &mut c).unwrap();
+        assert_eq!(c, [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 6.0, 3.0, 0.0]);
+    }
+
+    #[test]
+    fn linear_everett_at_edges_equals_step_and_is_continuous() {
+        let w = [1.0, 0.0, 2.0, 3.0];
+        let mut c = [0.0; 9];
+        fill_cumulative(&w, 2, &mut c).unwrap();
+        let lin =
+            Everett::from_parts(&w[..], &c[..], 2, 0.0, 1.0, 0.0, Interpolation::Linear).unwrap();
+        let stp =
+            Everett::from_parts(&w[..], &c[..], 2, 0.0, 1.0, 0.0, Interpolation::Step).unwrap();
+        for a in 0..=2 {
+            for b in 0..=a {
+                let (a, b) = (a as f64, b as f64);
+                assert!((lin.everett(a, b) - stp.everett(a, b)).abs() < 1e-15);
+            }
+        }
+        // Half the diagonal cell (0,0): the triangle {0.5 ≤ β ≤ α ≤ 1} has a quarter of its area.
+        assert!((lin.everett(1.0, 0.5) - 0.25).abs() < 1e-15);
+        for k in 1..200 {
+            let a = k as f64 * 0.01;
+            assert!((lin.everett(a + 1e-9, 0.3) - lin.everett(a, 0.3)).abs() < 1e-7);
+        }
+    }
+
+    #[test]
+    fn positive_root_solves_without_cancellation() {
+        let z = positive_root(1e-20, 1.0, 1e-3);
+        assert!((z - 1e-3).abs() < 1e-18);
+        let z = positive_root(2.0, 0.0, 8.0);
+        assert!((z - 2.0).abs() < 1e-15);
+        assert_eq!(positive_root(0.0, 0.0, 1.0), 0.0);
+        assert_eq!(positive_root(1.0, 1.0, -1.0), 0.0);
+    }
+}

@@ -70,6 +70,30 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
         }
     }
 
+    /// Forget one inner pair of extrema (full stack) and recompute the stored outputs above it
+    /// from the table; returns the relay sum at the reversal `x_new` about to be pushed.
+    #[cold]
+    fn merge(&mut self, x_new: f64, new_is_max: bool) -> f64 {
+        let from = self.mem.merge(x_new);
+        let mut prev = self.mem.get(from - 1);
+        for k in from..self.mem.len() {
+            let e = self.mem.get(k);
+            // Odd entries are maxima (reached by a rise), even ones minima (by a fall).
+            let y = if k % 2 == 1 {
+                prev.y + self.table.everett(e.x, prev.x)
+            } else {
+                prev.y - self.table.everett(prev.x, e.x)
+            };
+            self.mem.set_y(k, y);
+            prev = Extremum { x: e.x, y };
+        }
+        if new_is_max {
+            prev.y + self.table.everett(x_new, prev.x)
+        } else {
+            prev.y - self.table.everett(prev.x, x_new)
+        }
+    }
+
     /// Move the input to `x` (grid units, finite) and return the new relay sum.
     #[inline]
     pub(crate) fn step_grid(&mut self, x: f64) -> f64 {
@@ -93,10 +117,13 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
         let rising = x > self.x;
         if self.mem.top_is_min() != rising {
             // Reversal: the previous input becomes an extremum.
-            let e = Extremum {
+            let mut e = Extremum {
                 x: self.quantise(self.x, !rising),
                 y: self.z,
             };
+            if self.mem.is_full() {
+                e.y = self.merge(e.x, !rising);
+            }
             self.mem.push(e);
         }
         let mut k = self.mem.top();

@@ -8,8 +8,10 @@
 //!
 //! The capacity is fixed at construction. When a reversal must be pushed onto a full stack, the
 //! adjacent pair of inner extrema enclosing the smallest corner rectangle of the Preisach
-//! plane (α-gap × β-gap, in grid cells²) is forgotten: that rectangle is the ε of the merge, and
-//! the output change it can later cause is at most the relay mass inside it. The choice depends
+//! plane (α-gap × β-gap, in grid cells²) is forgotten: that rectangle is the ε of the merge. The stored
+//! outputs above it are then recomputed from the Everett table, so the memory is again that of
+//! a real input history (outputs stay in range, branches monotone); the output moves by at most
+//! the relay mass inside the rectangle. The choice depends
 //! only on the inputs (not the weights), so operators and regression bases driven by the same
 //! input stay consistent. With [`super::default_capacity`] the step mode never merges.
 
@@ -90,12 +92,21 @@ impl<S: AsRef<[Extremum]> + AsMut<[Extremum]>> Staircase<S> {
         self.len -= 2;
     }
 
-    /// Push a reversal, merging first if the stack is full.
+    /// Whether a push needs a merge first.
+    #[inline(always)]
+    pub(crate) fn is_full(&self) -> bool {
+        self.len == self.buf.as_ref().len()
+    }
+
+    /// Overwrite the stored relay sum of entry `k`.
+    #[inline(always)]
+    pub(crate) fn set_y(&mut self, k: usize, y: f64) {
+        self.buf.as_mut()[k].y = y;
+    }
+
+    /// Push a reversal (the caller has made room with [`Self::merge`] if full).
     #[inline(always)]
     pub(crate) fn push(&mut self, e: Extremum) {
-        if self.len == self.capacity() {
-            self.merge(e.x);
-        }
         let len = self.len;
         self.buf.as_mut()[len] = e;
         self.len = len + 1;
@@ -103,8 +114,9 @@ impl<S: AsRef<[Extremum]> + AsMut<[Extremum]>> Staircase<S> {
 
     /// Forget the inner pair `(j, j+1)`, `1 ≤ j < top`, with the smallest corner rectangle
     /// `|x_j − x_{j+2}|·|x_{j+1} − x_{j−1}|` (`x_next` stands for the entry about to be pushed).
+    /// Returns the first index whose stored output must be recomputed.
     #[cold]
-    fn merge(&mut self, x_next: f64) {
+    pub(crate) fn merge(&mut self, x_next: f64) -> usize {
         let b = self.buf.as_mut();
         let top = self.len - 1;
         let mut best = 1;
@@ -119,5 +131,6 @@ impl<S: AsRef<[Extremum]> + AsMut<[Extremum]>> Staircase<S> {
         }
         b.copy_within(best + 2..self.len, best);
         self.len -= 2;
+        best
     }
 }
