@@ -2,13 +2,13 @@
 against a naive numpy relay grid, plus every bad-input case."""
 
 import copy
+import itertools
 
 import numpy as np
+import pms
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import pms
 from pms import Preisach
 
 U_MIN, U_MAX = -20.0, 120.0
@@ -132,7 +132,7 @@ def test_rate_independence(w, u, fracs, mode):
     """Extra samples on a monotone segment change nothing at the shared samples."""
     u = np.array(u)
     fine, shared = [u[0]], [0]
-    for a, b in zip(u[:-1], u[1:]):
+    for a, b in itertools.pairwise(u):
         fine.extend(a + (b - a) * np.sort(fracs))
         fine.append(b)
         shared.append(len(fine) - 1)
@@ -248,7 +248,7 @@ def test_gaussian_density():
     w = H.weights
     assert w.shape == (40, 40) and np.all(w >= 0) and np.all(np.triu(w, 1) == 0)
     assert np.isclose(w.sum(), 80.0)
-    u, y = H.major_loop(101)
+    _, y = H.major_loop(101)
     assert y[0] == -1.0 and np.isclose(y[100], 79.0) and np.isclose(y[-1], -1.0)
     # Hysteresis: the descending branch lies above the ascending one inside the range.
     gap = y[101:][::-1] - y[:101]
@@ -325,10 +325,10 @@ def test_bad_interpolation_and_offset():
 @pytest.mark.parametrize(
     "kw, match",
     [
-        (dict(output_span=0.0, width=1.0), "output_span"),
-        (dict(output_span=1.0, width=-1.0), "width"),
-        (dict(output_span=1.0, width=1.0, spread=0.0), "spread"),
-        (dict(output_span=1.0, width=1.0, interpolation="x"), "interpolation"),
+        ({"output_span": 0.0, "width": 1.0}, "output_span"),
+        ({"output_span": 1.0, "width": -1.0}, "width"),
+        ({"output_span": 1.0, "width": 1.0, "spread": 0.0}, "spread"),
+        ({"output_span": 1.0, "width": 1.0, "interpolation": "x"}, "interpolation"),
     ],
 )
 def test_bad_gaussian(kw, match):

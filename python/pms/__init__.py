@@ -9,4 +9,4 @@ from pms.hysteresis import Preisach, PreisachInverse
 
 __version__ = _core.__version__
 
-__all__ = ["__version__", "Preisach", "PreisachInverse"]
+__all__ = ["Preisach", "PreisachInverse", "__version__"]
