@@ -12,6 +12,37 @@ use super::{Interpolation, PreisachError};
 /// edge it rounds to, so that `u_min + k·h` computed in floating point switches relay `k`.
 pub const EDGE_SNAP: f64 = 1e-9;
 
+/// `⌊x⌋` for the non-negative grid coordinates of the hot path (a saturating cast: negative
+/// and NaN give 0; callers clamp the top). libm's portable floor is far slower than this.
+#[inline(always)]
+pub(crate) fn floor_u(x: f64) -> usize {
+    x as usize
+}
+
+/// `⌈x⌉` for non-negative `x` (0 for negative or NaN).
+#[inline(always)]
+pub(crate) fn ceil_u(x: f64) -> usize {
+    let p = x as usize;
+    if (p as f64) < x {
+        p + 1
+    } else {
+        p
+    }
+}
+
+/// Square root: the hardware instruction with `std`, libm without.
+#[inline(always)]
+fn sqrt(x: f64) -> f64 {
+    #[cfg(feature = "std")]
+    {
+        x.sqrt()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::sqrt(x)
+    }
+}
+
 /// Immutable coefficients of Γ: grid, weights, cumulative sums, offset and interpolation.
 #[derive(Clone, Debug)]
 pub struct Everett<T> {
@@ -149,8 +180,9 @@ impl<T: AsRef<[f64]>> Everett<T> {
     pub fn to_grid(&self, u: f64) -> f64 {
         let x = (u - self.u_min) * self.inv_h;
         if self.interpolation == Interpolation::Step {
-            let r = libm::round(x);
-            if libm::fabs(x - r) <= EDGE_SNAP {
+            let r = floor_u(x + 0.5) as f64;
+            let d = x - r;
+            if -EDGE_SNAP <= d && d <= EDGE_SNAP {
                 return r;
             }
         }
@@ -172,12 +204,11 @@ impl<T: AsRef<[f64]>> Everett<T> {
     /// Cell index and fraction of `x ∈ [0, n]`, with `x = n` as the top of the last cell.
     #[inline(always)]
     fn split(&self, x: f64) -> (usize, f64) {
-        let f = libm::floor(x);
-        let p = f as usize;
+        let p = floor_u(x);
         if p >= self.n {
             (self.n - 1, 1.0)
         } else {
-            (p, x - f)
+            (p, x - p as f64)
         }
     }
 
@@ -195,8 +226,8 @@ impl<T: AsRef<[f64]>> Everett<T> {
     /// Step model: relays with `i + 1 ≤ a` and `j ≥ b`, i.e. `C[⌊a⌋][⌈b⌉]`.
     #[inline(always)]
     fn everett_step(&self, a: f64, b: f64) -> f64 {
-        let p = (libm::floor(a).max(0.0) as usize).min(self.n);
-        let q = (libm::ceil(b).max(0.0) as usize).min(self.n);
+        let p = floor_u(a).min(self.n);
+        let q = ceil_u(b).min(self.n);
         self.c(p, q)
     }
 
@@ -248,27 +279,43 @@ impl<T: AsRef<[f64]>> Everett<T> {
     /// `E(lo, b) < d ≤ E(hi, b)`. Step mode returns a grid edge.
     pub(crate) fn solve_rise(&self, b: f64, lo: f64, hi: f64, d: f64) -> f64 {
         if self.interpolation == Interpolation::Step {
-            // Smallest edge k in [⌈lo⌉, ⌊hi⌋] with C[k][⌈b⌉] ≥ d.
-            let qb = (libm::ceil(b).max(0.0) as usize).min(self.n);
-            let mut l = libm::ceil(lo) as usize;
-            let mut r = (libm::floor(hi) as usize).min(self.n);
-            if l > r {
-                return r as f64;
+            // Smallest edge k in [⌈lo⌉, ⌊hi⌋] with C[k][⌈b⌉] ≥ d, galloping up from ⌈lo⌉
+            // (targets are usually near the current input: O(log distance), not O(log n)).
+            let qb = ceil_u(b).min(self.n);
+            let top = floor_u(hi).min(self.n);
+            let mut l = ceil_u(lo).min(top);
+            if self.c(l, qb) >= d {
+                return l as f64;
             }
-            while l < r {
+            let mut step = 1;
+            let mut r = (l + step).min(top);
+            while r < top && self.c(r, qb) < d {
+                l = r;
+                step *= 2;
+                r = (l + step).min(top);
+            }
+            // C[l] < d ≤ C[r] (C[top] ≥ d by the caller).
+            while r - l > 1 {
                 let mid = (l + r) / 2;
                 if self.c(mid, qb) >= d {
                     r = mid;
                 } else {
-                    l = mid + 1;
+                    l = mid;
                 }
             }
-            return l as f64;
+            return r as f64;
         }
-        // Binary search for the cell: E(max(lo, kl)) < d ≤ E(min(hi, kh)).
-        let mut kl = libm::floor(lo) as usize;
-        let mut kh = (libm::ceil(hi) as usize).min(self.n);
-        while kh - kl > 1 {
+        // Gallop, then bisect, for the cell: E(max(lo, kl)) < d ≤ E(min(hi, kh)).
+        let top = ceil_u(hi).min(self.n);
+        let mut kl = floor_u(lo).min(self.n - 1);
+        let mut step = 1;
+        let mut kh = (kl + step).min(top);
+        while kh < top && self.everett_linear(kh as f64, b) < d {
+            kl = kh;
+            step *= 2;
+            kh = (kl + step).min(top);
+        }
+        while kh > kl + 1 {
             let mid = (kl + kh) / 2;
             if self.everett_linear(mid as f64, b) < d {
                 kl = mid;
@@ -285,7 +332,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
         } else if q == p {
             let w = self.wt(p, p);
             if w > 0.0 {
-                t + libm::sqrt(d / w)
+                t + sqrt(d / w)
             } else {
                 0.0
             }
@@ -300,30 +347,42 @@ impl<T: AsRef<[f64]>> Everett<T> {
     /// `E(a, hi) < d ≤ E(a, lo)`. Step mode returns a grid edge.
     pub(crate) fn solve_fall(&self, a: f64, lo: f64, hi: f64, d: f64) -> f64 {
         if self.interpolation == Interpolation::Step {
-            // Largest edge k in [⌈lo⌉, ⌊hi⌋] with C[⌊a⌋][k] ≥ d.
-            let pa = (libm::floor(a).max(0.0) as usize).min(self.n);
-            let mut l = (libm::ceil(lo).max(0.0) as usize).min(self.n);
-            let mut r = libm::floor(hi) as usize;
-            if l > r {
-                return l as f64;
+            // Largest edge k in [⌈lo⌉, ⌊hi⌋] with C[⌊a⌋][k] ≥ d, galloping down from ⌊hi⌋.
+            let pa = floor_u(a).min(self.n);
+            let bottom = ceil_u(lo).min(self.n);
+            let mut r = floor_u(hi).max(bottom);
+            if self.c(pa, r) >= d {
+                return r as f64;
             }
-            while l < r {
-                let mid = (l + r).div_ceil(2);
+            let mut step = 1;
+            let mut l = r.saturating_sub(step).max(bottom);
+            while l > bottom && self.c(pa, l) < d {
+                r = l;
+                step *= 2;
+                l = r.saturating_sub(step).max(bottom);
+            }
+            // C[l] ≥ d > C[r] (C[bottom] ≥ d by the caller).
+            while r - l > 1 {
+                let mid = (l + r) / 2;
                 if self.c(pa, mid) >= d {
                     l = mid;
                 } else {
-                    r = mid - 1;
+                    r = mid;
                 }
             }
             return l as f64;
         }
-        // Cell search: E(a, max(lo, kl)) ≥ d > E(a, min(hi, kh)).
-        let mut kl = libm::floor(lo) as usize;
-        let mut kh = (libm::ceil(hi) as usize).min(self.n);
-        if kh <= kl {
-            kh = kl + 1;
+        // Gallop down, then bisect, for the cell: E(a, max(lo, kl)) ≥ d > E(a, min(hi, kh)).
+        let bottom = floor_u(lo);
+        let mut kh = ceil_u(hi).min(self.n).max(bottom + 1);
+        let mut step = 1;
+        let mut kl = kh.saturating_sub(step).max(bottom);
+        while kl > bottom && self.everett_linear(a, kl as f64) < d {
+            kh = kl;
+            step *= 2;
+            kl = kh.saturating_sub(step).max(bottom);
         }
-        while kh - kl > 1 {
+        while kh > kl + 1 {
             let mid = (kl + kh) / 2;
             if self.everett_linear(a, mid as f64) >= d {
                 kl = mid;
@@ -340,7 +399,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
         } else if q == p {
             let w = self.wt(p, p);
             if w > 0.0 {
-                s - libm::sqrt(d / w)
+                s - sqrt(d / w)
             } else {
                 1.0
             }
@@ -358,7 +417,7 @@ fn positive_root(a: f64, b: f64, r: f64) -> f64 {
     if r <= 0.0 {
         return 0.0;
     }
-    let den = b + libm::sqrt(b * b + 4.0 * a * r);
+    let den = b + sqrt(b * b + 4.0 * a * r);
     if den > 0.0 {
         2.0 * r / den
     } else {

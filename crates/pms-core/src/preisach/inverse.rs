@@ -7,7 +7,7 @@
 //! one nearest the current input is returned: the smallest input reaching the target on a rise,
 //! the largest on a fall. In step mode that is a grid edge. Targets beyond what the memory can
 //! reach clamp to `u_max` (above the saturated output) or `u_min` (below the offset).
-use super::everett::Everett;
+use super::everett::{ceil_u, floor_u, Everett};
 use super::operator::PreisachOp;
 use super::staircase::Extremum;
 use super::Interpolation;
@@ -71,7 +71,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             let (mut base, mut lim) = if mem.top_is_min() {
                 (mem.get(k), if k >= 1 { Some(k - 1) } else { None })
             } else {
-                let bx = if step { libm::ceil(x0) } else { x0 };
+                let bx = if step { ceil_u(x0) as f64 } else { x0 };
                 (Extremum { x: bx, y: z0 }, Some(k))
             };
             let mut lo = x0;
@@ -98,7 +98,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             }
         } else {
             let (mut base, mut lim) = if mem.top_is_min() {
-                let bx = if step { libm::floor(x0) } else { x0 };
+                let bx = if step { floor_u(x0) as f64 } else { x0 };
                 (Extremum { x: bx, y: z0 }, k)
             } else {
                 (mem.get(k), k - 1)

@@ -22,7 +22,7 @@ mod inverse;
 mod operator;
 mod staircase;
 
-pub use everett::Everett;
+pub use everett::{fill_cumulative, validate_weights, Everett, EDGE_SNAP};
 pub use inverse::PreisachInverseOp;
 pub use operator::PreisachOp;
 pub use staircase::{Extremum, Staircase};

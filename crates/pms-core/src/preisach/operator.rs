@@ -1,5 +1,5 @@
 //! Γ: the Preisach operator (V → µm), an Everett table plus a staircase.
-use super::everett::Everett;
+use super::everett::{ceil_u, floor_u, Everett};
 use super::staircase::{Extremum, Staircase};
 use super::{Interpolation, PreisachError};
 use crate::process::Process;
@@ -65,8 +65,8 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
     fn quantise(&self, x: f64, is_max: bool) -> f64 {
         match self.table.interpolation() {
             Interpolation::Linear => x,
-            Interpolation::Step if is_max => libm::floor(x),
-            Interpolation::Step => libm::ceil(x),
+            Interpolation::Step if is_max => floor_u(x) as f64,
+            Interpolation::Step => ceil_u(x) as f64,
         }
     }
 
