@@ -108,8 +108,10 @@ class PyStaircase:
             self.stack = [(0.0, 0.0), (float(self.n), self.total)]
             self.x, self.z = float(self.n), self.total
             return self.total
+        if x == self.x:
+            return self.z
         rising = bool(x > self.x)
-        if x != self.x and (len(s) % 2 == 1) != rising:
+        if (len(s) % 2 == 1) != rising:
             s.append((float(np.ceil(self.x) if rising else np.floor(self.x)), self.z))
         k = len(s) - 1
         if rising:
