@@ -218,6 +218,21 @@ def test_inverse_step_returns_smallest_reaching_edge(w, hist, fr):
             assert y <= target + 1e-12
 
 
+@SETTINGS
+@given(weight_mats(), inputs, st.lists(st.integers(0, 40), min_size=1, max_size=20))
+def test_inverse_step_hits_reachable_targets_exactly(w, hist, edges):
+    """A target that some grid edge produces from the current memory is met exactly."""
+    n = w.shape[0]
+    h = (U_MAX - U_MIN) / n
+    H = make(w, "step")
+    H.apply(np.array(hist))
+    Hi = H.inverse()
+    for e in edges:
+        target = H.copy().apply(np.array([U_MIN + (e % (n + 1)) * h]))[0]
+        u = Hi.apply(np.array([target]))
+        assert H.apply(u)[0] == target
+
+
 def test_inverse_starts_from_current_memory_and_is_copyable():
     H = Preisach.gaussian(30, U_MIN, U_MAX, output_span=80.0, width=15.0)
     H.apply(np.array([100.0, 30.0]))

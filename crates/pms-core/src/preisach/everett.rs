@@ -276,20 +276,22 @@ impl<T: AsRef<[f64]>> Everett<T> {
     }
 
     /// Smallest `x ∈ [lo, hi]` with `E(x, b) ≥ d` (rising branch from a minimum `b`), given
-    /// `E(lo, b) < d ≤ E(hi, b)`. Step mode returns a grid edge.
-    pub(crate) fn solve_rise(&self, b: f64, lo: f64, hi: f64, d: f64) -> f64 {
+    /// `E(lo, b) < d ≤ E(hi, b)`, `d = z − yb`. Step mode returns a grid edge, testing
+    /// `yb + C ≥ z` in exactly the form the forward operator computes its output.
+    pub(crate) fn solve_rise(&self, b: f64, lo: f64, hi: f64, yb: f64, z: f64) -> f64 {
+        let d = z - yb;
         if self.interpolation == Interpolation::Step {
             // Smallest edge k in [⌈lo⌉, ⌊hi⌋] with C[k][⌈b⌉] ≥ d, galloping up from ⌈lo⌉
             // (targets are usually near the current input: O(log distance), not O(log n)).
             let qb = ceil_u(b).min(self.n);
             let top = floor_u(hi).min(self.n);
             let mut l = ceil_u(lo).min(top);
-            if self.c(l, qb) >= d {
+            if yb + self.c(l, qb) >= z {
                 return l as f64;
             }
             let mut step = 1;
             let mut r = (l + step).min(top);
-            while r < top && self.c(r, qb) < d {
+            while r < top && yb + self.c(r, qb) < z {
                 l = r;
                 step *= 2;
                 r = (l + step).min(top);
@@ -297,7 +299,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             // C[l] < d ≤ C[r] (C[top] ≥ d by the caller).
             while r - l > 1 {
                 let mid = (l + r) / 2;
-                if self.c(mid, qb) >= d {
+                if yb + self.c(mid, qb) >= z {
                     r = mid;
                 } else {
                     l = mid;
@@ -344,19 +346,21 @@ impl<T: AsRef<[f64]>> Everett<T> {
     }
 
     /// Largest `x ∈ [lo, hi]` with `E(a, x) ≥ d` (falling branch from a maximum `a`), given
-    /// `E(a, hi) < d ≤ E(a, lo)`. Step mode returns a grid edge.
-    pub(crate) fn solve_fall(&self, a: f64, lo: f64, hi: f64, d: f64) -> f64 {
+    /// `E(a, hi) < d ≤ E(a, lo)`, `d = ya − z`. Step mode returns a grid edge (tested as
+    /// `ya − C ≤ z`, the forward's own expression).
+    pub(crate) fn solve_fall(&self, a: f64, lo: f64, hi: f64, ya: f64, z: f64) -> f64 {
+        let d = ya - z;
         if self.interpolation == Interpolation::Step {
             // Largest edge k in [⌈lo⌉, ⌊hi⌋] with C[⌊a⌋][k] ≥ d, galloping down from ⌊hi⌋.
             let pa = floor_u(a).min(self.n);
             let bottom = ceil_u(lo).min(self.n);
             let mut r = floor_u(hi).max(bottom);
-            if self.c(pa, r) >= d {
+            if ya - self.c(pa, r) <= z {
                 return r as f64;
             }
             let mut step = 1;
             let mut l = r.saturating_sub(step).max(bottom);
-            while l > bottom && self.c(pa, l) < d {
+            while l > bottom && ya - self.c(pa, l) > z {
                 r = l;
                 step *= 2;
                 l = r.saturating_sub(step).max(bottom);
@@ -364,7 +368,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             // C[l] ≥ d > C[r] (C[bottom] ≥ d by the caller).
             while r - l > 1 {
                 let mid = (l + r) / 2;
-                if self.c(pa, mid) >= d {
+                if ya - self.c(pa, mid) <= z {
                     l = mid;
                 } else {
                     r = mid;

@@ -84,7 +84,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
                     },
                 };
                 if z <= hi.y {
-                    return tab.solve_rise(base.x, lo, hi.x, z - base.y);
+                    return tab.solve_rise(base.x, lo, hi.x, base.y, z);
                 }
                 match lim {
                     None => return tab.n() as f64,
@@ -107,7 +107,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             loop {
                 let lo = mem.get(lim);
                 if z >= lo.y {
-                    return tab.solve_fall(base.x, lo.x, hi, base.y - z);
+                    return tab.solve_fall(base.x, lo.x, hi, base.y, z);
                 }
                 if lim == 0 {
                     return 0.0;
