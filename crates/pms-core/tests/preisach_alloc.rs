@@ -1,23 +1,33 @@
-//! `process` of Γ and Γ⁻¹ never allocates (counted by a global allocator). One test in this
-//! binary, so no other test thread allocates meanwhile.
+//! `process` of Γ and Γ⁻¹ never allocates (counted by a global allocator, on the test's own
+//! thread only: the harness may allocate on its main thread meanwhile).
 use pms_core::preisach::{Interpolation, Preisach, PreisachInverse};
 use pms_core::Process;
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+    }
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, s: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.realloc(p, l, s) }
     }
 }
@@ -43,6 +53,7 @@ fn process_does_not_allocate() {
         let total = h.table().total();
         let mut acc = 0.0;
         let before = ALLOCS.load(Ordering::SeqCst);
+        COUNTING.with(|c| c.set(true));
         for k in 0..20_000 {
             // Decaying oscillation (many nested reversals), saturation, and a NaN.
             let t = k as f64;
@@ -51,6 +62,7 @@ fn process_does_not_allocate() {
             acc += h.process(u) + small.process(u);
             acc += hi.process(total * (0.5 + 0.6 * (t * 0.21).sin()));
         }
+        COUNTING.with(|c| c.set(false));
         let after = ALLOCS.load(Ordering::SeqCst);
         assert_eq!(after, before, "process allocated {} times", after - before);
         assert!(acc.is_finite());

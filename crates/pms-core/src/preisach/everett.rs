@@ -276,22 +276,23 @@ impl<T: AsRef<[f64]>> Everett<T> {
     }
 
     /// Smallest `x ∈ [lo, hi]` with `E(x, b) ≥ d` (rising branch from a minimum `b`), given
-    /// `E(lo, b) < d ≤ E(hi, b)`, `d = z − yb`. Step mode returns a grid edge, testing
-    /// `yb + C ≥ z` in exactly the form the forward operator computes its output.
-    pub(crate) fn solve_rise(&self, b: f64, lo: f64, hi: f64, yb: f64, z: f64) -> f64 {
-        let d = z - yb;
+    /// `E(lo, b) < d ≤ E(hi, b)`, `d = y − offset − yb` (`y` in output units). Step mode returns a grid edge,
+    /// testing `offset + (yb + C) ≥ y`, exactly the forward operator's output expression.
+    pub(crate) fn solve_rise(&self, b: f64, lo: f64, hi: f64, yb: f64, y: f64) -> f64 {
+        let d = (y - self.offset) - yb;
+        let off = self.offset;
         if self.interpolation == Interpolation::Step {
             // Smallest edge k in [⌈lo⌉, ⌊hi⌋] with C[k][⌈b⌉] ≥ d, galloping up from ⌈lo⌉
             // (targets are usually near the current input: O(log distance), not O(log n)).
             let qb = ceil_u(b).min(self.n);
             let top = floor_u(hi).min(self.n);
             let mut l = ceil_u(lo).min(top);
-            if yb + self.c(l, qb) >= z {
+            if off + (yb + self.c(l, qb)) >= y {
                 return l as f64;
             }
             let mut step = 1;
             let mut r = (l + step).min(top);
-            while r < top && yb + self.c(r, qb) < z {
+            while r < top && off + (yb + self.c(r, qb)) < y {
                 l = r;
                 step *= 2;
                 r = (l + step).min(top);
@@ -299,7 +300,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             // C[l] < d ≤ C[r] (C[top] ≥ d by the caller).
             while r - l > 1 {
                 let mid = (l + r) / 2;
-                if yb + self.c(mid, qb) >= z {
+                if off + (yb + self.c(mid, qb)) >= y {
                     r = mid;
                 } else {
                     l = mid;
@@ -346,21 +347,22 @@ impl<T: AsRef<[f64]>> Everett<T> {
     }
 
     /// Largest `x ∈ [lo, hi]` with `E(a, x) ≥ d` (falling branch from a maximum `a`), given
-    /// `E(a, hi) < d ≤ E(a, lo)`, `d = ya − z`. Step mode returns a grid edge (tested as
-    /// `ya − C ≤ z`, the forward's own expression).
-    pub(crate) fn solve_fall(&self, a: f64, lo: f64, hi: f64, ya: f64, z: f64) -> f64 {
-        let d = ya - z;
+    /// `E(a, hi) < d ≤ E(a, lo)`, `d = ya − (y − offset)`. Step mode returns a grid edge (tested
+    /// as `offset + (ya − C) ≤ y`, the forward's own expression).
+    pub(crate) fn solve_fall(&self, a: f64, lo: f64, hi: f64, ya: f64, y: f64) -> f64 {
+        let d = ya - (y - self.offset);
+        let off = self.offset;
         if self.interpolation == Interpolation::Step {
             // Largest edge k in [⌈lo⌉, ⌊hi⌋] with C[⌊a⌋][k] ≥ d, galloping down from ⌊hi⌋.
             let pa = floor_u(a).min(self.n);
             let bottom = ceil_u(lo).min(self.n);
             let mut r = floor_u(hi).max(bottom);
-            if ya - self.c(pa, r) <= z {
+            if off + (ya - self.c(pa, r)) <= y {
                 return r as f64;
             }
             let mut step = 1;
             let mut l = r.saturating_sub(step).max(bottom);
-            while l > bottom && ya - self.c(pa, l) > z {
+            while l > bottom && off + (ya - self.c(pa, l)) > y {
                 r = l;
                 step *= 2;
                 l = r.saturating_sub(step).max(bottom);
@@ -368,7 +370,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             // C[l] ≥ d > C[r] (C[bottom] ≥ d by the caller).
             while r - l > 1 {
                 let mid = (l + r) / 2;
-                if ya - self.c(pa, mid) <= z {
+                if off + (ya - self.c(pa, mid)) <= y {
                     l = mid;
                 } else {
                     r = mid;

@@ -55,14 +55,15 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
         self.fault = false;
     }
 
-    /// The input (grid units) whose application from the current memory gives relay sum `z`.
-    fn solve(&self, z: f64) -> f64 {
+    /// The input (grid units) whose application from the current memory gives output `y`.
+    fn solve(&self, y: f64) -> f64 {
+        let z = y - self.fwd.table.offset();
         let f = &self.fwd;
         let tab: &Everett<T> = &f.table;
         let mem = &f.mem;
         let step = tab.interpolation() == Interpolation::Step;
         let (x0, z0) = (f.x, f.z);
-        if z == z0 {
+        if y == f.output() || z == z0 {
             return x0;
         }
         let k = mem.top();
@@ -84,7 +85,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
                     },
                 };
                 if z <= hi.y {
-                    return tab.solve_rise(base.x, lo, hi.x, base.y, z);
+                    return tab.solve_rise(base.x, lo, hi.x, base.y, y);
                 }
                 match lim {
                     None => return tab.n() as f64,
@@ -107,7 +108,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             loop {
                 let lo = mem.get(lim);
                 if z >= lo.y {
-                    return tab.solve_fall(base.x, lo.x, hi, base.y, z);
+                    return tab.solve_fall(base.x, lo.x, hi, base.y, y);
                 }
                 if lim == 0 {
                     return 0.0;
@@ -130,7 +131,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> Process<f64>
             self.fault = true;
             return self.output();
         }
-        let x = self.solve(y - self.fwd.table.offset());
+        let x = self.solve(y);
         let u = self.fwd.table.from_grid(x);
         // Advance the memory exactly as Γ will see `u`.
         self.fwd.process(u);
