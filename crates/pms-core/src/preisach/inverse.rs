@@ -7,7 +7,7 @@
 //! one nearest the current input is returned: the smallest input reaching the target on a rise,
 //! the largest on a fall. In step mode that is a grid edge. Targets beyond what the memory can
 //! reach clamp to `u_max` (above the saturated output) or `u_min` (below the offset).
-use super::everett::Everett;
+use super::everett::{ceil_u, floor_u, Everett};
 use super::operator::PreisachOp;
 use super::staircase::Extremum;
 use super::Interpolation;
@@ -55,14 +55,15 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
         self.fault = false;
     }
 
-    /// The input (grid units) whose application from the current memory gives relay sum `z`.
-    fn solve(&self, z: f64) -> f64 {
+    /// The input (grid units) whose application from the current memory gives output `y`.
+    fn solve(&self, y: f64) -> f64 {
+        let z = y - self.fwd.table.offset();
         let f = &self.fwd;
         let tab: &Everett<T> = &f.table;
         let mem = &f.mem;
         let step = tab.interpolation() == Interpolation::Step;
         let (x0, z0) = (f.x, f.z);
-        if z == z0 {
+        if y == f.output() || z == z0 {
             return x0;
         }
         let k = mem.top();
@@ -71,7 +72,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             let (mut base, mut lim) = if mem.top_is_min() {
                 (mem.get(k), if k >= 1 { Some(k - 1) } else { None })
             } else {
-                let bx = if step { libm::ceil(x0) } else { x0 };
+                let bx = if step { ceil_u(x0) as f64 } else { x0 };
                 (Extremum { x: bx, y: z0 }, Some(k))
             };
             let mut lo = x0;
@@ -84,7 +85,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
                     },
                 };
                 if z <= hi.y {
-                    return tab.solve_rise(base.x, lo, hi.x, z - base.y);
+                    return tab.solve_rise(base.x, lo, hi.x, base.y, y);
                 }
                 match lim {
                     None => return tab.n() as f64,
@@ -98,7 +99,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             }
         } else {
             let (mut base, mut lim) = if mem.top_is_min() {
-                let bx = if step { libm::floor(x0) } else { x0 };
+                let bx = if step { floor_u(x0) as f64 } else { x0 };
                 (Extremum { x: bx, y: z0 }, k)
             } else {
                 (mem.get(k), k - 1)
@@ -107,7 +108,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             loop {
                 let lo = mem.get(lim);
                 if z >= lo.y {
-                    return tab.solve_fall(base.x, lo.x, hi, base.y - z);
+                    return tab.solve_fall(base.x, lo.x, hi, base.y, y);
                 }
                 if lim == 0 {
                     return 0.0;
@@ -130,7 +131,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> Process<f64>
             self.fault = true;
             return self.output();
         }
-        let x = self.solve(y - self.fwd.table.offset());
+        let x = self.solve(y);
         let u = self.fwd.table.from_grid(x);
         // Advance the memory exactly as Γ will see `u`.
         self.fwd.process(u);

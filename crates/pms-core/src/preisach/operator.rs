@@ -1,5 +1,5 @@
 //! Γ: the Preisach operator (V → µm), an Everett table plus a staircase.
-use super::everett::Everett;
+use super::everett::{ceil_u, floor_u, Everett};
 use super::staircase::{Extremum, Staircase};
 use super::{Interpolation, PreisachError};
 use crate::process::Process;
@@ -65,8 +65,32 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
     fn quantise(&self, x: f64, is_max: bool) -> f64 {
         match self.table.interpolation() {
             Interpolation::Linear => x,
-            Interpolation::Step if is_max => libm::floor(x),
-            Interpolation::Step => libm::ceil(x),
+            Interpolation::Step if is_max => floor_u(x) as f64,
+            Interpolation::Step => ceil_u(x) as f64,
+        }
+    }
+
+    /// Forget one inner pair of extrema (full stack) and recompute the stored outputs above it
+    /// from the table; returns the relay sum at the reversal `x_new` about to be pushed.
+    #[cold]
+    fn merge(&mut self, x_new: f64, new_is_max: bool) -> f64 {
+        let from = self.mem.merge(x_new);
+        let mut prev = self.mem.get(from - 1);
+        for k in from..self.mem.len() {
+            let e = self.mem.get(k);
+            // Odd entries are maxima (reached by a rise), even ones minima (by a fall).
+            let y = if k % 2 == 1 {
+                prev.y + self.table.everett(e.x, prev.x)
+            } else {
+                prev.y - self.table.everett(prev.x, e.x)
+            };
+            self.mem.set_y(k, y);
+            prev = Extremum { x: e.x, y };
+        }
+        if new_is_max {
+            prev.y + self.table.everett(x_new, prev.x)
+        } else {
+            prev.y - self.table.everett(prev.x, x_new)
         }
     }
 
@@ -93,10 +117,13 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
         let rising = x > self.x;
         if self.mem.top_is_min() != rising {
             // Reversal: the previous input becomes an extremum.
-            let e = Extremum {
+            let mut e = Extremum {
                 x: self.quantise(self.x, !rising),
                 y: self.z,
             };
+            if self.mem.is_full() {
+                e.y = self.merge(e.x, !rising);
+            }
             self.mem.push(e);
         }
         let mut k = self.mem.top();
