@@ -1,1 +1,287 @@
-//! (placeholder: filled in by its issue)
+//! The composite controller of the paper (Fig. 10), one sample at a time, and the closed loop.
+//!
+//! ```text
+//! r ──F──────────────▶ r_f ──(+)── e = r_f − y ──K──▶ u_fb
+//! r ──Ĝ⁻¹F──▶ v_ff                 −y
+//! outer (default): u = sat[u_min,u_max]( Γ̂⁻¹(v_ff) + K(e) )      K in volts
+//! inner:           u = sat[u_min,u_max]( Γ̂⁻¹(v_ff + K(e)) )      K in µm
+//! ```
+//!
+//! Missing blocks: no F → r_f = r; no Ĝ⁻¹F → v_ff = r_f when a Γ̂⁻¹ is given (static hysteresis
+//! compensation), else no feed-forward at all (v_ff = 0, u = sat(K e)); no Γ̂⁻¹ → the feed-forward
+//! signal is taken as volts as it is (a linear inverse that already includes 1/k_h); no K →
+//! feed-forward only.
+//!
+//! **Anti-windup: conditional integration, generalised to any LTI K.** When u is at or beyond a
+//! limit, K's state update is tried and kept only if it does not move K's output further into
+//! that limit (judged from K's next output for the same error, so the test needs no knowledge of
+//! K's structure or the sign of its gain); otherwise the saved state is restored and K holds
+//! still for that sample. For an integrator or PI this is classic conditional integration; for a
+//! general H∞ controller it freezes the modes only while they would wind up, and recovery after
+//! saturation starts from a state that still matches the last unsaturated operation. A
+//! back-calculation scheme would need a tracking gain tuned per controller, which a generic
+//! library cannot choose.
+//!
+//! **Fault state.** A non-finite r or y returns the last safe u without touching any state and
+//! latches [`Composite::fault`]; control resumes with the next finite sample (a one-sample sensor
+//! glitch must not freeze the stage), but the flag stays set until [`Composite::reset`]. If the
+//! computed u itself is non-finite (overflow inside a block) the last safe u is also held and the
+//! flag set. u is never outside [u_min, u_max] and never NaN.
+use crate::lti::Lookahead;
+use crate::plant::{Plant, PlantError, Reset};
+use crate::Process;
+
+/// Limits and options of the composite controller.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CompositeConfig {
+    /// Lower amplifier limit (V).
+    pub u_min: f64,
+    /// Upper amplifier limit (V).
+    pub u_max: f64,
+    /// Feedback inside the hysteresis inverse (K output in µm) instead of outside (in V).
+    pub inner: bool,
+    /// Conditional integration of K while u is saturated.
+    pub anti_windup: bool,
+}
+
+impl CompositeConfig {
+    /// Outer feedback, anti-windup on.
+    pub fn new(u_min: f64, u_max: f64) -> Self {
+        CompositeConfig {
+            u_min,
+            u_max,
+            inner: false,
+            anti_windup: true,
+        }
+    }
+}
+
+/// The composite controller: prefilter `F`, feed-forward inverse `G` (Ĝ⁻¹F), hysteresis inverse
+/// `H` (Γ̂⁻¹) and feedback `K`, each optional.
+#[derive(Clone, Debug)]
+pub struct Composite<F, G, H, K> {
+    prefilter: Option<F>,
+    inverse: Option<G>,
+    hysteresis_inverse: Option<H>,
+    feedback: Option<K>,
+    cfg: CompositeConfig,
+    fault: bool,
+    u_last: f64,
+    r_f_last: f64,
+}
+
+impl<F, G, H, K> Composite<F, G, H, K>
+where
+    F: Process<f64>,
+    G: Process<f64>,
+    H: Process<f64>,
+    K: Lookahead,
+{
+    /// Build a controller; fails when the limits are not finite with u_min < u_max.
+    pub fn new(
+        prefilter: Option<F>,
+        inverse: Option<G>,
+        hysteresis_inverse: Option<H>,
+        feedback: Option<K>,
+        cfg: CompositeConfig,
+    ) -> Result<Self, PlantError> {
+        if !(cfg.u_min.is_finite() && cfg.u_max.is_finite() && cfg.u_min < cfg.u_max) {
+            return Err(PlantError::Limits);
+        }
+        Ok(Composite {
+            prefilter,
+            inverse,
+            hysteresis_inverse,
+            feedback,
+            cfg,
+            fault: false,
+            u_last: Self::safe_start(&cfg),
+            r_f_last: 0.0,
+        })
+    }
+
+    /// 0 V if it is inside the range, else the nearer limit.
+    fn safe_start(cfg: &CompositeConfig) -> f64 {
+        0.0_f64.clamp(cfg.u_min, cfg.u_max)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &CompositeConfig {
+        &self.cfg
+    }
+
+    /// Whether a non-finite input (or output) has been seen since the last reset.
+    pub fn fault(&self) -> bool {
+        self.fault
+    }
+
+    /// The last control output.
+    pub fn last_u(&self) -> f64 {
+        self.u_last
+    }
+
+    /// The last filtered reference r_f = F r (what y is compared with).
+    pub fn last_reference(&self) -> f64 {
+        self.r_f_last
+    }
+
+    /// One sample: reference `r` (µm, already advanced by any preview) and measurement `y` (µm)
+    /// → u (V), within [u_min, u_max].
+    pub fn step(&mut self, r: f64, y: f64) -> f64 {
+        if !(r.is_finite() && y.is_finite()) {
+            self.fault = true;
+            return self.u_last;
+        }
+        let (lo, hi) = (self.cfg.u_min, self.cfg.u_max);
+        let r_f = match &mut self.prefilter {
+            Some(f) => f.process(r),
+            None => r,
+        };
+        let has_ff = self.inverse.is_some() || self.hysteresis_inverse.is_some();
+        let v_ff = match &mut self.inverse {
+            Some(g) => g.process(r),
+            None if has_ff => r_f,
+            None => 0.0,
+        };
+        let e = r_f - y;
+        let fb = self.feedback.as_ref().map_or(0.0, |k| k.peek(e));
+        let raw = match (&mut self.hysteresis_inverse, self.cfg.inner) {
+            (Some(h), true) => h.process(v_ff + fb),
+            (Some(h), false) => h.process(v_ff) + fb,
+            (None, _) => v_ff + fb,
+        };
+        if let Some(k) = &mut self.feedback {
+            let high = raw >= hi;
+            let low = raw <= lo;
+            if self.cfg.anti_windup && (high || low) {
+                // Conditional integration: keep the update only if it does not push further out.
+                let saved = k.save();
+                k.advance(e);
+                let next = k.peek(e);
+                if (high && next > fb) || (low && next < fb) {
+                    k.restore(&saved);
+                }
+            } else {
+                k.advance(e);
+            }
+        }
+        if !raw.is_finite() {
+            self.fault = true;
+            return self.u_last;
+        }
+        let u = raw.clamp(lo, hi);
+        self.u_last = u;
+        self.r_f_last = r_f;
+        u
+    }
+}
+
+impl<F, G, H, K> Composite<F, G, H, K>
+where
+    F: Process<f64> + Reset,
+    G: Process<f64> + Reset,
+    H: Process<f64> + Reset,
+    K: Lookahead,
+{
+    /// Every block back to rest, the fault cleared, u back to the safe start (0 V clamped).
+    pub fn reset(&mut self) {
+        if let Some(f) = &mut self.prefilter {
+            f.reset();
+        }
+        if let Some(g) = &mut self.inverse {
+            g.reset();
+        }
+        if let Some(h) = &mut self.hysteresis_inverse {
+            h.reset();
+        }
+        if let Some(k) = &mut self.feedback {
+            Lookahead::reset(k);
+        }
+        self.fault = false;
+        self.u_last = Self::safe_start(&self.cfg);
+        self.r_f_last = 0.0;
+    }
+}
+
+impl<F, G, H, K> Process<(f64, f64), f64> for Composite<F, G, H, K>
+where
+    F: Process<f64>,
+    G: Process<f64>,
+    H: Process<f64>,
+    K: Lookahead,
+{
+    /// `(r, y) → u`, see [`Composite::step`].
+    #[inline]
+    fn process(&mut self, (r, y): (f64, f64)) -> f64 {
+        self.step(r, y)
+    }
+}
+
+/// The output buffers of [`closed_loop`]; all at least as long as the reference.
+pub struct LoopBuffers<'a> {
+    /// True plant output y[k] (µm, without noise).
+    pub y: &'a mut [f64],
+    /// Control u[k] (V).
+    pub u: &'a mut [f64],
+    /// Filtered reference r_f[k] (µm).
+    pub r_f: &'a mut [f64],
+}
+
+/// Step plant and controller together over `r`: for each k, y_k = plant output (read before
+/// u_k), the controller sees y_k + noise[k] and r[k + preview] (the last sample repeated past
+/// the end; with a known reference this removes F's group delay), and u_k advances the plant.
+///
+/// Fails (writing nothing) if the plant's linear part has direct feedthrough or `noise` / the
+/// output buffers are shorter than `r`.
+pub fn closed_loop<PH, PL, F, G, H, K>(
+    plant: &mut Plant<PH, PL>,
+    controller: &mut Composite<F, G, H, K>,
+    r: &[f64],
+    noise: &[f64],
+    preview: usize,
+    out: LoopBuffers<'_>,
+) -> Result<(), ClosedLoopError>
+where
+    PH: Process<f64>,
+    PL: Lookahead,
+    F: Process<f64>,
+    G: Process<f64>,
+    H: Process<f64>,
+    K: Lookahead,
+{
+    let n = r.len();
+    if !plant.strictly_proper() {
+        return Err(ClosedLoopError::NotStrictlyProper);
+    }
+    if noise.len() < n || out.y.len() < n || out.u.len() < n || out.r_f.len() < n {
+        return Err(ClosedLoopError::Length);
+    }
+    for k in 0..n {
+        let y = plant.output_peek();
+        let r_ahead = r[(k + preview).min(n - 1)];
+        let u = controller.step(r_ahead, y + noise[k]);
+        plant.advance(u);
+        out.y[k] = y;
+        out.u[k] = u;
+        out.r_f[k] = controller.last_reference();
+    }
+    Ok(())
+}
+
+/// Why [`closed_loop`] refused to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ClosedLoopError {
+    /// The plant's linear part has D ≠ 0.
+    NotStrictlyProper,
+    /// `noise` or an output buffer is shorter than `r`.
+    Length,
+}
+
+impl core::fmt::Display for ClosedLoopError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ClosedLoopError::NotStrictlyProper => PlantError::NotStrictlyProper.fmt(f),
+            ClosedLoopError::Length => f.write_str("noise and outputs must be as long as r"),
+        }
+    }
+}

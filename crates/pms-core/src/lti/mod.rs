@@ -72,6 +72,10 @@ pub trait Lookahead: Process<f64> {
 }
 
 /// Either kind of LTI stepper, for callers (the Python bindings) that pick at run time.
+///
+/// The variants differ in size (fixed storage, no heap by design); an `Lti` is built once and
+/// stepped in place, so the size is never copied in a loop.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum Lti {
     /// A biquad cascade.

@@ -1,0 +1,67 @@
+//! The plant and the composite controller step without allocating (counting global allocator;
+//! a single test in this binary so no other thread allocates meanwhile).
+mod common;
+use common::{Gain, Play};
+use pms_core::composite::{closed_loop, Composite, CompositeConfig, LoopBuffers};
+use pms_core::lti::{Lti, Sos, StateSpace};
+use pms_core::plant::Plant;
+use pms_core::Process;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn plant_and_controller_steps_do_not_allocate() {
+    let sos = || Lti::Sos(Sos::new(&[[0.04, 0.08, 0.04, 1.0, -1.4, 0.56]]).unwrap());
+    let k = Lti::StateSpace(StateSpace::new(&[1.0], &[0.05], &[1.0], 0.3).unwrap());
+    let cfg = CompositeConfig::new(-20.0, 120.0);
+    let mut c = Composite::new(Some(sos()), Some(sos()), Some(Gain(2.0)), Some(k), cfg).unwrap();
+    let lin = Lti::StateSpace(StateSpace::new(&[0.8], &[0.2], &[1.0], 0.0).unwrap());
+    let mut p = Plant::new(Play::new(3.0, 0.6), lin, -20.0, 120.0).unwrap();
+    let r: Vec<f64> = (0..2000)
+        .map(|k| 300.0 * libm::sin(0.01 * k as f64))
+        .collect();
+    let noise = vec![0.001; 2000];
+    let (mut y, mut u, mut rf) = (vec![0.0; 2000], vec![0.0; 2000], vec![0.0; 2000]);
+
+    let before = ALLOCS.load(Ordering::SeqCst);
+    for &rk in &r {
+        let yk = p.output_peek();
+        let uk = c.step(rk, yk);
+        p.advance(uk);
+        let _ = p.process(uk);
+    }
+    c.step(f64::NAN, 0.0);
+    c.reset();
+    p.reset();
+    closed_loop(
+        &mut p,
+        &mut c,
+        &r,
+        &noise,
+        5,
+        LoopBuffers {
+            y: &mut y,
+            u: &mut u,
+            r_f: &mut rf,
+        },
+    )
+    .unwrap();
+    assert_eq!(ALLOCS.load(Ordering::SeqCst), before);
+    assert!(u.contains(&120.0), "the run reached saturation");
+}
