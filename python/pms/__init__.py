@@ -6,7 +6,14 @@ user-facing API and rad/s inside transfer functions.
 
 from pms import _core
 from pms._core import SosFilter, StateSpaceFilter
+from pms.hysteresis import Preisach, PreisachInverse
 
 __version__ = _core.__version__
 
-__all__ = ["SosFilter", "StateSpaceFilter", "__version__"]
+__all__ = [
+    "Preisach",
+    "PreisachInverse",
+    "SosFilter",
+    "StateSpaceFilter",
+    "__version__",
+]
