@@ -42,6 +42,9 @@ pub struct CompositeConfig {
     pub inner: bool,
     /// Conditional integration of K while u is saturated.
     pub anti_windup: bool,
+    /// Where Γ̂⁻¹ itself clamps its output (its input range; ±∞ if it does not). In the inner
+    /// variant K's signal passes through Γ̂⁻¹, so saturation there counts as saturation too.
+    pub hysteresis_range: (f64, f64),
 }
 
 impl CompositeConfig {
@@ -52,6 +55,7 @@ impl CompositeConfig {
             u_max,
             inner: false,
             anti_windup: true,
+            hysteresis_range: (f64::NEG_INFINITY, f64::INFINITY),
         }
     }
 }
@@ -151,8 +155,13 @@ where
             (None, _) => v_ff + fb,
         };
         if let Some(k) = &mut self.feedback {
-            let high = raw >= hi;
-            let low = raw <= lo;
+            let (h_lo, h_hi) = if self.cfg.inner && self.hysteresis_inverse.is_some() {
+                self.cfg.hysteresis_range
+            } else {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            };
+            let high = raw >= hi.min(h_hi);
+            let low = raw <= lo.max(h_lo);
             if self.cfg.anti_windup && (high || low) {
                 // Conditional integration: keep the update only if it does not push further out.
                 let saved = k.save();

@@ -7,6 +7,7 @@
 //! for a closed loop, where y[k] must be read *before* the controller chooses u[k]; that needs
 //! G strictly proper (D = 0), which [`Plant::strictly_proper`] reports.
 use crate::lti::{Lookahead, Lti, Sos, StateSpace};
+use crate::preisach::{Extremum, PreisachInverseOp, PreisachOp};
 use crate::Process;
 
 /// Back to the initial state. A separate trait because `Process` has no notion of state; the
@@ -29,6 +30,16 @@ impl Reset for StateSpace {
 impl Reset for Lti {
     fn reset(&mut self) {
         Lookahead::reset(self)
+    }
+}
+impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> Reset for PreisachOp<T, S> {
+    fn reset(&mut self) {
+        PreisachOp::reset(self)
+    }
+}
+impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> Reset for PreisachInverseOp<T, S> {
+    fn reset(&mut self) {
+        PreisachInverseOp::reset(self)
     }
 }
 

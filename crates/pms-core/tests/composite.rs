@@ -22,10 +22,9 @@ fn pi(kp: f64, ki: f64) -> StateSpace {
 
 fn controller(inner: bool, anti_windup: bool, lo: f64, hi: f64) -> Ctl {
     let cfg = CompositeConfig {
-        u_min: lo,
-        u_max: hi,
         inner,
         anti_windup,
+        ..CompositeConfig::new(lo, hi)
     };
     Composite::new(
         Some(prefilter()),
@@ -119,10 +118,8 @@ fn anti_windup_recovers_faster() {
     let noise = vec![0.0; n];
     let settle = |aw: bool| {
         let cfg = CompositeConfig {
-            u_min: 0.0,
-            u_max: 120.0,
-            inner: false,
             anti_windup: aw,
+            ..CompositeConfig::new(0.0, 120.0)
         };
         let mut c: Ctl = Composite::new(None, None, None, Some(pi(0.5, 0.05)), cfg).unwrap();
         let mut p = Plant::new(Gain(0.5), lag, 0.0, 120.0).unwrap();
@@ -249,4 +246,40 @@ fn conditional_integration_freezes_only_the_winding_direction() {
     // a negative error is integrated at once (x = 9 on the next sample)
     assert_eq!(c.step(0.0, 1.0), 10.0);
     assert_eq!(c.step(0.0, 1.0), 9.0);
+}
+
+/// Γ̂⁻¹ stand-in that clamps its output to [lo, hi] like the Preisach inverse does.
+#[derive(Clone)]
+struct ClampedGain(f64, f64, f64);
+impl Process<f64> for ClampedGain {
+    fn process(&mut self, x: f64) -> f64 {
+        (self.0 * x).clamp(self.1, self.2)
+    }
+}
+
+#[test]
+fn inner_variant_sees_saturation_inside_the_hysteresis_inverse() {
+    // Γ̂⁻¹ clamps at 100 V while the amplifier allows 120 V: K must stop winding at 100.
+    let run = |range: (f64, f64)| {
+        let cfg = CompositeConfig {
+            inner: true,
+            hysteresis_range: range,
+            ..CompositeConfig::new(-20.0, 120.0)
+        };
+        let mut c: Composite<Sos, Sos, ClampedGain, StateSpace> = Composite::new(
+            None,
+            None,
+            Some(ClampedGain(1.0, -20.0, 100.0)),
+            Some(pi(0.0, 1.0)),
+            cfg,
+        )
+        .unwrap();
+        for _ in 0..200 {
+            c.step(500.0, 0.0);
+        }
+        // how long until u leaves the limit once the error reverses
+        (0..1000).find(|_| c.step(0.0, 1.0) < 100.0).unwrap_or(1000)
+    };
+    assert!(run((-20.0, 100.0)) <= 1);
+    assert!(run((f64::NEG_INFINITY, f64::INFINITY)) > 100);
 }
