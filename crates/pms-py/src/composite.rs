@@ -1,6 +1,233 @@
-//! (placeholder: filled in by its issue)
+//! `CompositeController` and `closed_loop`: the paper's composite controller over the core blocks.
+use crate::lti::{extract_lti, finite, signal};
+use crate::plant::PyPlant;
+use crate::preisach::PyPreisachInverse;
+use numpy::PyArray1;
+use pms_core::composite::{closed_loop as core_loop, Composite, CompositeConfig, LoopBuffers};
+use pms_core::lti::Lti;
+use pms_core::preisach::PreisachInverse;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+type Core = Composite<Lti, Lti, PreisachInverse, Lti>;
+
+/// u = sat[u_min,u_max](Γ̂⁻¹(Ĝ⁻¹F r) + K(F r − y)), or with `inner=True`
+/// u = sat(Γ̂⁻¹(Ĝ⁻¹F r + K e)). Filters (SosFilter / StateSpaceFilter) and the PreisachInverse
+/// are copied in with their current state. Any block may be None (see the module docs of
+/// `pms_core::composite`): no F → r_f = r; no inverse filter → Γ̂⁻¹ gets r_f; neither
+/// inverse → feedback only; no feedback → feed-forward only. Anti-windup is conditional
+/// integration of K. A NaN / inf passed to `step` holds the last u and latches `fault`.
+#[pyclass(name = "CompositeController", module = "pms._core")]
+#[derive(Clone)]
+pub struct PyCompositeController {
+    pub(crate) inner: Core,
+}
+
+fn opt_lti(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<Lti>> {
+    match obj {
+        Some(o) if !o.is_none() => Ok(Some(extract_lti(o, name)?)),
+        _ => Ok(None),
+    }
+}
+
+#[pymethods]
+impl PyCompositeController {
+    #[new]
+    #[pyo3(signature = (*, prefilter=None, inverse_filter=None, hysteresis_inverse=None,
+                        feedback=None, u_min, u_max, inner=false, anti_windup=true))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        prefilter: Option<&Bound<'_, PyAny>>,
+        inverse_filter: Option<&Bound<'_, PyAny>>,
+        hysteresis_inverse: Option<&Bound<'_, PyAny>>,
+        feedback: Option<&Bound<'_, PyAny>>,
+        u_min: f64,
+        u_max: f64,
+        inner: bool,
+        anti_windup: bool,
+    ) -> PyResult<Self> {
+        finite(u_min, "u_min")?;
+        finite(u_max, "u_max")?;
+        let f = opt_lti(prefilter, "prefilter")?;
+        let g = opt_lti(inverse_filter, "inverse_filter")?;
+        let k = opt_lti(feedback, "feedback")?;
+        let h = match hysteresis_inverse {
+            Some(o) if !o.is_none() => Some(
+                o.cast::<PyPreisachInverse>()
+                    .map_err(|_| {
+                        PyTypeError::new_err("hysteresis_inverse must be a pms.PreisachInverse")
+                    })?
+                    .borrow()
+                    .inner
+                    .clone(),
+            ),
+            _ => None,
+        };
+        let mut cfg = CompositeConfig {
+            inner,
+            anti_windup,
+            ..CompositeConfig::new(u_min, u_max)
+        };
+        if let Some(h) = &h {
+            // Γ̂⁻¹ clamps to its grid: saturation there counts for the inner variant's anti-windup.
+            let t = h.forward().table();
+            cfg.hysteresis_range = (t.u_min(), t.u_max());
+        }
+        let inner = Composite::new(f, g, h, k, cfg).map_err(|e| {
+            PyValueError::new_err(format!("{e} (got u_min={u_min}, u_max={u_max})"))
+        })?;
+        Ok(PyCompositeController { inner })
+    }
+
+    /// One sample: reference r (µm) and measurement y (µm) → u (V). Non-finite r or y: the
+    /// last u is held, no state moves and `fault` latches (until `reset`).
+    fn step(&mut self, r: f64, y: f64) -> f64 {
+        self.inner.step(r, y)
+    }
+
+    /// `step` over 1-D finite arrays r, y of the same length (validated first) → u.
+    fn apply<'py>(
+        &mut self,
+        py: Python<'py>,
+        r: &Bound<'py, PyAny>,
+        y: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let r = signal(r, "r")?;
+        let y = signal(y, "y")?;
+        if r.len() != y.len() {
+            return Err(PyValueError::new_err(format!(
+                "r and y must have the same length, got {} and {}",
+                r.len(),
+                y.len()
+            )));
+        }
+        let c = &mut self.inner;
+        let u = py.detach(move || r.iter().zip(&y).map(|(r, y)| c.step(*r, *y)).collect());
+        Ok(PyArray1::from_vec(py, u))
+    }
+
+    /// Every block back to rest, fault cleared, last u back to 0 V (clamped into range).
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// An independent copy.
+    fn copy(&self) -> Self {
+        self.clone()
+    }
+    fn __copy__(&self) -> Self {
+        self.clone()
+    }
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.clone()
+    }
+
+    /// True once a non-finite input was seen since the last reset.
+    #[getter]
+    fn fault(&self) -> bool {
+        self.inner.fault()
+    }
+    #[getter]
+    fn u_min(&self) -> f64 {
+        self.inner.config().u_min
+    }
+    #[getter]
+    fn u_max(&self) -> f64 {
+        self.inner.config().u_max
+    }
+    #[getter]
+    fn inner(&self) -> bool {
+        self.inner.config().inner
+    }
+    #[getter]
+    fn anti_windup(&self) -> bool {
+        self.inner.config().anti_windup
+    }
+    /// The last control output u (V).
+    #[getter]
+    fn last_u(&self) -> f64 {
+        self.inner.last_u()
+    }
+    fn __repr__(&self) -> String {
+        let c = self.inner.config();
+        format!(
+            "CompositeController(u_min={}, u_max={}, inner={}, anti_windup={})",
+            c.u_min, c.u_max, c.inner, c.anti_windup
+        )
+    }
+}
+
+/// Run plant and controller together over the reference `r` (µm), both continuing from their
+/// state (they are advanced in place). At each k the controller sees y[k] + noise[k] and
+/// r[k + preview] (the last sample repeated at the end). Returns (y, u, r_f): the true output
+/// (µm, noise-free), the control (V) and the filtered reference F r (µm).
+#[pyfunction]
+#[pyo3(signature = (plant, controller, r, noise=None, preview=0))]
+fn closed_loop<'py>(
+    py: Python<'py>,
+    plant: &Bound<'py, PyPlant>,
+    controller: &Bound<'py, PyCompositeController>,
+    r: &Bound<'py, PyAny>,
+    noise: Option<&Bound<'py, PyAny>>,
+    preview: i64,
+) -> PyResult<(
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+)> {
+    let r = signal(r, "r")?;
+    let noise = match noise {
+        Some(n) if !n.is_none() => signal(n, "noise")?,
+        _ => vec![0.0; r.len()],
+    };
+    if noise.len() != r.len() {
+        return Err(PyValueError::new_err(format!(
+            "r and noise must have the same length, got {} and {}",
+            r.len(),
+            noise.len()
+        )));
+    }
+    if preview < 0 {
+        return Err(PyValueError::new_err(format!(
+            "preview must be >= 0, got {preview}"
+        )));
+    }
+    let mut p = plant.borrow_mut();
+    if !p.inner.strictly_proper() {
+        return Err(PyValueError::new_err(
+            "the plant's linear part must have D = 0 for a closed loop (y[k] is read before u[k])",
+        ));
+    }
+    let mut c = controller.borrow_mut();
+    let (p, c) = (&mut p.inner, &mut c.inner);
+    let preview = preview as usize;
+    let (y, u, rf) = py.detach(move || {
+        let n = r.len();
+        let (mut y, mut u, mut rf) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        core_loop(
+            p,
+            c,
+            &r,
+            &noise,
+            preview,
+            LoopBuffers {
+                y: &mut y,
+                u: &mut u,
+                r_f: &mut rf,
+            },
+        )
+        .expect("validated above");
+        (y, u, rf)
+    });
+    Ok((
+        PyArray1::from_vec(py, y),
+        PyArray1::from_vec(py, u),
+        PyArray1::from_vec(py, rf),
+    ))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyCompositeController>()?;
+    m.add_function(wrap_pyfunction!(closed_loop, m)?)?;
     Ok(())
 }

@@ -1,6 +1,105 @@
-//! (placeholder: filled in by its issue)
+//! `Plant`: the bench simulator u → clamp → Γ (Preisach) → G (SosFilter | StateSpaceFilter) → y.
+use crate::lti::{extract_lti, finite, run, signal};
+use crate::preisach::PyPreisach;
+use numpy::PyArray1;
+use pms_core::lti::Lti;
+use pms_core::plant::Plant;
+use pms_core::preisach::Preisach;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+/// The simulated PMS: amplifier clamp to [u_min, u_max] V, Preisach Γ, linear G (ZOH-sampled).
+///
+/// `hysteresis` and `linear` are copied in (their current state included). `apply(u)` is the
+/// open-loop response with the `scipy.signal.dlsim` convention and continues from the state.
+#[pyclass(name = "Plant", module = "pms._core")]
+#[derive(Clone)]
+pub struct PyPlant {
+    pub(crate) inner: Plant<Preisach, Lti>,
+}
+
+#[pymethods]
+impl PyPlant {
+    #[new]
+    fn new(
+        hysteresis: &Bound<'_, PyAny>,
+        linear: &Bound<'_, PyAny>,
+        u_min: f64,
+        u_max: f64,
+    ) -> PyResult<Self> {
+        let h = hysteresis
+            .cast::<PyPreisach>()
+            .map_err(|_| PyTypeError::new_err("hysteresis must be a pms.Preisach"))?
+            .borrow()
+            .inner
+            .clone();
+        let l = extract_lti(linear, "linear")?;
+        finite(u_min, "u_min")?;
+        finite(u_max, "u_max")?;
+        let inner = Plant::new(h, l, u_min, u_max).map_err(|e| {
+            PyValueError::new_err(format!("{e} (got u_min={u_min}, u_max={u_max})"))
+        })?;
+        Ok(PyPlant { inner })
+    }
+
+    /// Output y (µm) for the 1-D finite input `u` (V), continuing from the current state.
+    fn apply<'py>(
+        &mut self,
+        py: Python<'py>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let u = signal(u, "u")?;
+        Ok(PyArray1::from_vec(py, run(py, &mut self.inner, &u)))
+    }
+
+    /// Back to rest: Γ at negative saturation, G at x = 0.
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// An independent copy.
+    fn copy(&self) -> Self {
+        self.clone()
+    }
+    fn __copy__(&self) -> Self {
+        self.clone()
+    }
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.clone()
+    }
+
+    #[getter]
+    fn u_min(&self) -> f64 {
+        self.inner.limits().0
+    }
+    #[getter]
+    fn u_max(&self) -> f64 {
+        self.inner.limits().1
+    }
+    /// Whether G has D = 0 (required by `closed_loop`).
+    #[getter]
+    fn strictly_proper(&self) -> bool {
+        self.inner.strictly_proper()
+    }
+    /// The next output y[k] = C x[k] (meaningful when `strictly_proper`).
+    #[getter]
+    fn output(&self) -> f64 {
+        self.inner.output_peek()
+    }
+    /// Γ in its current memory state (a copy).
+    #[getter]
+    fn hysteresis(&self) -> PyPreisach {
+        PyPreisach {
+            inner: self.inner.hysteresis.clone(),
+        }
+    }
+    fn __repr__(&self) -> String {
+        let (lo, hi) = self.inner.limits();
+        format!("Plant(u_min={lo}, u_max={hi})")
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyPlant>()?;
     Ok(())
 }
