@@ -277,3 +277,21 @@ def test_plant_with_feedthrough_is_refused():
     ctl = CompositeController(feedback=StateSpaceFilter(*pi(0.1, 0.01)), u_min=U_MIN, u_max=U_MAX)
     with pytest.raises(ValueError, match="D = 0"):
         closed_loop(plant, ctl, np.ones(10), np.zeros(10))
+
+
+def test_strictly_proper_sos_plant_equals_statespace_plant():
+    """A cascade with a b0 = 0 row closes the loop exactly like the same system in state space."""
+    b, a = [0.0, 0.03, 0.02], [1.0, -1.6, 0.65]  # DC gain 1, one-sample delay kept
+    # the same H(z) = (0.03 z + 0.02) / (z² − 1.6 z + 0.65) in controllable canonical form
+    ss = ([[1.6, -0.65], [1.0, 0.0]], [1.0, 0.0], [0.03, 0.02], 0.0)
+    gamma = Preisach(weights(10, 0), U_MIN, U_MAX)
+    runs = []
+    for lin in (SosFilter([b + a]), StateSpaceFilter(*ss)):
+        plant = Plant(gamma, lin, U_MIN, U_MAX)
+        assert plant.strictly_proper
+        ctl = CompositeController(
+            feedback=StateSpaceFilter(*pi(0.2, 0.02)), u_min=U_MIN, u_max=U_MAX
+        )
+        runs.append(closed_loop(plant, ctl, reference_signal(500), np.zeros(500)))
+    for x, y in zip(*runs):
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-9)

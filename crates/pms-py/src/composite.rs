@@ -10,6 +10,12 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 type Core = Composite<Lti, Lti, PreisachInverse, Lti>;
+/// (y, u, r_f) of a closed-loop run.
+type Trace<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
 
 /// u = sat[u_min,u_max](Γ̂⁻¹(Ĝ⁻¹F r) + K(F r − y)), or with `inner=True`
 /// u = sat(Γ̂⁻¹(Ĝ⁻¹F r + K e)). Filters (SosFilter / StateSpaceFilter) and the PreisachInverse
@@ -170,11 +176,7 @@ fn closed_loop<'py>(
     r: &Bound<'py, PyAny>,
     noise: Option<&Bound<'py, PyAny>>,
     preview: i64,
-) -> PyResult<(
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<f64>>,
-)> {
+) -> PyResult<Trace<'py>> {
     let r = signal(r, "r")?;
     let noise = match noise {
         Some(n) if !n.is_none() => signal(n, "noise")?,

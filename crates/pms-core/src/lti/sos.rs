@@ -1,6 +1,10 @@
 //! Biquad cascade (second-order sections) in transposed direct form II.
 //!
-//! Rows come in scipy's layout `[b0 b1 b2 a0 a1 a2]` and are normalised by `a0`.
+//! Rows come in scipy's layout `[b0 b1 b2 a0 a1 a2]` and are normalised by `a0`. A strictly
+//! proper cascade (needed for a plant in a closed loop) has a row with b0 = 0; note that
+//! `scipy.signal.tf2sos` / `zpk2sos` drop leading numerator zeros / pad zeros at the origin, which
+//! silently removes the one-sample delay of a ZOH model — build such rows by hand or use the
+//! state-space form.
 //!
 //! Why DF2T: it is the structure `scipy.signal.sosfilt` uses, so a design checked in Python is
 //! reproduced here to rounding; it needs two states per section (DF1 needs four); and — unlike

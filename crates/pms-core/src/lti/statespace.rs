@@ -5,6 +5,11 @@
 //! n × n block, so a 10-state plant costs 10² multiply-adds, not 32². Output convention as
 //! `scipy.signal.dlsim`: y[k] = C x[k] + D u[k], then x[k+1] = A x[k] + B u[k].
 //!
+//! Conditioning: the realisation matters more than the structure. A companion (controllable
+//! canonical) form of the plant with its creep poles at 1 − 7e-7 has coefficients that cancel
+//! to ~1e-7 and loses digits; use a modal / block-diagonal or balanced realisation (or a
+//! [`super::Sos`] cascade with each creep pair in its own section).
+//!
 //! Stability is not checked here (an eigenvalue solver needs more than no_std offers robustly);
 //! the Python binding checks the poles with LAPACK before building one.
 use super::{Lookahead, LtiError};
