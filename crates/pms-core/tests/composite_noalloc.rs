@@ -1,20 +1,29 @@
-//! The plant and the composite controller step without allocating (counting global allocator;
-//! a single test in this binary so no other thread allocates meanwhile).
+//! The plant and the composite controller (with the real Preisach Γ and Γ⁻¹) step without
+//! allocating (a global allocator that counts the allocations of the test thread only).
 mod common;
 use common::{Gain, Play};
 use pms_core::composite::{closed_loop, Composite, CompositeConfig, LoopBuffers};
 use pms_core::lti::{Lti, Sos, StateSpace};
 use pms_core::plant::Plant;
+use pms_core::preisach::{Interpolation, Preisach, PreisachInverse};
 use pms_core::Process;
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    // Only the test's own thread is counted (the harness may allocate on its threads).
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        if COUNTED.with(|c| c.get()) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
@@ -39,7 +48,37 @@ fn plant_and_controller_steps_do_not_allocate() {
     let noise = vec![0.001; 2000];
     let (mut y, mut u, mut rf) = (vec![0.0; 2000], vec![0.0; 2000], vec![0.0; 2000]);
 
+    // the real Preisach Γ in the plant and its inverse in the controller
+    let n = 16;
+    let w: Vec<f64> = (0..n * n)
+        .map(|k| if k % n <= k / n { 0.3 } else { 0.0 })
+        .collect();
+    let gamma = Preisach::new(&w, n, -20.0, 120.0, 0.0, Interpolation::Linear).unwrap();
+    let inv = PreisachInverse::new(gamma.clone());
+    let k2 = Lti::StateSpace(StateSpace::new(&[1.0], &[0.05], &[1.0], 0.3).unwrap());
+    let cfg_inner = CompositeConfig { inner: true, ..cfg };
+    let mut c2 = Composite::new(Some(sos()), Some(sos()), Some(inv), Some(k2), cfg_inner).unwrap();
+    let lin2 = Lti::StateSpace(StateSpace::new(&[0.8], &[0.2], &[1.0], 0.0).unwrap());
+    let mut p2 = Plant::new(gamma, lin2, -20.0, 120.0).unwrap();
+
+    COUNTED.with(|c| c.set(true));
     let before = ALLOCS.load(Ordering::SeqCst);
+    closed_loop(
+        &mut p2,
+        &mut c2,
+        &r,
+        &noise,
+        5,
+        LoopBuffers {
+            y: &mut y,
+            u: &mut u,
+            r_f: &mut rf,
+        },
+    )
+    .unwrap();
+    c2.reset();
+    p2.reset();
+    let mid = ALLOCS.load(Ordering::SeqCst);
     for &rk in &r {
         let yk = p.output_peek();
         let uk = c.step(rk, yk);
@@ -62,6 +101,7 @@ fn plant_and_controller_steps_do_not_allocate() {
         },
     )
     .unwrap();
-    assert_eq!(ALLOCS.load(Ordering::SeqCst), before);
+    let end = ALLOCS.load(Ordering::SeqCst);
+    assert_eq!((mid - before, end - mid), (0, 0));
     assert!(u.contains(&120.0), "the run reached saturation");
 }

@@ -1,16 +1,24 @@
-//! The LTI step functions never allocate (a counting global allocator; one test per binary so
-//! no other test thread allocates meanwhile).
+//! The LTI step functions never allocate (a global allocator that counts the allocations of the
+//! test thread only).
 use pms_core::lti::{Lookahead, Lti, Sos, StateSpace};
 use pms_core::Process;
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    // Only the test's own thread is counted (the harness may allocate on its threads).
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        if COUNTED.with(|c| c.get()) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
@@ -28,6 +36,7 @@ fn steps_do_not_allocate() {
     let mut any = Lti::StateSpace(ss);
     let x = [0.5; 256];
     let mut y = [0.0; 256];
+    COUNTED.with(|c| c.set(true));
     let before = ALLOCS.load(Ordering::SeqCst);
     for k in 0..1000 {
         let v = k as f64;
