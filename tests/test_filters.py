@@ -195,3 +195,16 @@ def test_bad_signal_is_rejected_without_touching_state(kind, bad, msg):
 def test_empty_signal():
     f = SosFilter([[1.0, 0.0, 0.0, 1.0, -0.5, 0.0]])
     assert f.apply(np.array([])).shape == (0,)
+
+
+def test_memory_layout_does_not_matter():
+    a = np.array([[0.5, 0.2], [-0.1, 0.3]])
+    f = StateSpaceFilter(np.asfortranarray(a), [1.0, 0.0], [0.0, 1.0], 0.0)
+    np.testing.assert_array_equal(f.A, a)
+    sos = np.asfortranarray(random_sos(np.random.default_rng(0), 3))
+    np.testing.assert_array_equal(SosFilter(sos).sos, sos / sos[:, 3:4])
+    x = np.arange(40.0)[::3]  # a strided view
+    ref = signal.sosfilt(np.ascontiguousarray(sos / sos[:, 3:4]), x)
+    np.testing.assert_allclose(SosFilter(sos).apply(x), ref)
+    with pytest.raises(ValueError, match="1-D"):
+        SosFilter(sos).apply(1.0)

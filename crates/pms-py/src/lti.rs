@@ -10,20 +10,25 @@ use pms_core::lti::{
 use pms_core::Process;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::IntoPyDict;
 
 /// `obj` as a float64 array (shape, contiguous copy) or a ValueError naming `name`.
 pub(crate) fn to_f64(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<usize>, Vec<f64>)> {
     let np = obj.py().import("numpy")?;
-    let arr = np.call_method1("asarray", (obj, "float64")).map_err(|e| {
-        PyValueError::new_err(format!("{name}: cannot convert to a float64 array ({e})"))
-    })?;
+    // order="C": to_vec() copies memory order, so Fortran-ordered input must be made C-ordered.
+    let kwargs = [("dtype", "float64"), ("order", "C")].into_py_dict(obj.py())?;
+    let arr = np
+        .call_method("asarray", (obj,), Some(&kwargs))
+        .map_err(|e| {
+            PyValueError::new_err(format!("{name}: cannot convert to a float64 array ({e})"))
+        })?;
     let arr = arr
         .cast::<PyArrayDyn<f64>>()
         .map_err(|_| PyValueError::new_err(format!("{name}: not a numeric array")))?;
     let shape = arr.shape().to_vec();
     let data = arr
         .to_vec()
-        .unwrap_or_else(|_| arr.to_owned_array().iter().copied().collect());
+        .map_err(|e| PyValueError::new_err(format!("{name}: {e}")))?;
     Ok((shape, data))
 }
 
