@@ -5,12 +5,15 @@ user-facing API and rad/s inside transfer functions.
 """
 
 from pms import _core
-from pms._core import SosFilter, StateSpaceFilter
+from pms._core import CompositeController, Plant, SosFilter, StateSpaceFilter, closed_loop
 from pms.hysteresis import Preisach, PreisachInverse
 
 __version__ = _core.__version__
 
 __all__ = [
+    "CompositeController",
+    "Plant",
+    "closed_loop",
     "Preisach",
     "PreisachInverse",
     "SosFilter",
