@@ -7,6 +7,7 @@ user-facing API and rad/s inside transfer functions.
 from pms import _core
 from pms._core import CompositeController, Plant, SosFilter, StateSpaceFilter, closed_loop
 from pms.hysteresis import Preisach, PreisachInverse
+from pms.io import load, save
 
 __version__ = _core.__version__
 
@@ -14,6 +15,8 @@ __all__ = [
     "CompositeController",
     "Plant",
     "closed_loop",
+    "load",
+    "save",
     "Preisach",
     "PreisachInverse",
     "SosFilter",

@@ -114,6 +114,23 @@ where
         &self.cfg
     }
 
+    /// The prefilter F, if any (with its current state).
+    pub fn prefilter(&self) -> Option<&F> {
+        self.prefilter.as_ref()
+    }
+    /// The feed-forward inverse Ĝ⁻¹F, if any.
+    pub fn inverse(&self) -> Option<&G> {
+        self.inverse.as_ref()
+    }
+    /// The hysteresis inverse Γ̂⁻¹, if any.
+    pub fn hysteresis_inverse(&self) -> Option<&H> {
+        self.hysteresis_inverse.as_ref()
+    }
+    /// The feedback K, if any.
+    pub fn feedback(&self) -> Option<&K> {
+        self.feedback.as_ref()
+    }
+
     /// Whether a non-finite input (or output) has been seen since the last reset.
     pub fn fault(&self) -> bool {
         self.fault

@@ -1,5 +1,5 @@
 //! `CompositeController` and `closed_loop`: the paper's composite controller over the core blocks.
-use crate::lti::{extract_lti, finite, signal};
+use crate::lti::{extract_lti, finite, lti_to_py, signal};
 use crate::plant::PyPlant;
 use crate::preisach::PyPreisachInverse;
 use numpy::PyArray1;
@@ -148,6 +148,28 @@ impl PyCompositeController {
     #[getter]
     fn anti_windup(&self) -> bool {
         self.inner.config().anti_windup
+    }
+    /// The prefilter F (a copy with its current state), or None.
+    #[getter]
+    fn prefilter<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.inner.prefilter().map(|f| lti_to_py(py, f)).transpose()
+    }
+    /// The feed-forward inverse Ĝ⁻¹F (a copy), or None.
+    #[getter]
+    fn inverse_filter<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.inner.inverse().map(|f| lti_to_py(py, f)).transpose()
+    }
+    /// The hysteresis inverse Γ̂⁻¹ (a copy with its current memory), or None.
+    #[getter]
+    fn hysteresis_inverse(&self) -> Option<PyPreisachInverse> {
+        self.inner
+            .hysteresis_inverse()
+            .map(|h| PyPreisachInverse { inner: h.clone() })
+    }
+    /// The feedback K (a copy), or None.
+    #[getter]
+    fn feedback<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.inner.feedback().map(|f| lti_to_py(py, f)).transpose()
     }
     /// The last control output u (V).
     #[getter]

@@ -321,6 +321,14 @@ pub(crate) fn extract_lti(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Lti> {
     )))
 }
 
+/// A core `Lti` (cloned, with its state) as a new SosFilter / StateSpaceFilter object.
+pub(crate) fn lti_to_py<'py>(py: Python<'py>, lti: &Lti) -> PyResult<Bound<'py, PyAny>> {
+    Ok(match lti {
+        Lti::Sos(f) => Bound::new(py, PySosFilter { inner: *f })?.into_any(),
+        Lti::StateSpace(f) => Bound::new(py, PyStateSpaceFilter { inner: *f })?.into_any(),
+    })
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySosFilter>()?;
     m.add_class::<PyStateSpaceFilter>()?;

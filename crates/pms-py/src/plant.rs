@@ -1,5 +1,5 @@
 //! `Plant`: the bench simulator u → clamp → Γ (Preisach) → G (SosFilter | StateSpaceFilter) → y.
-use crate::lti::{extract_lti, finite, run, signal};
+use crate::lti::{extract_lti, finite, lti_to_py, run, signal};
 use crate::preisach::PyPreisach;
 use numpy::PyArray1;
 use pms_core::lti::Lti;
@@ -92,6 +92,11 @@ impl PyPlant {
         PyPreisach {
             inner: self.inner.hysteresis.clone(),
         }
+    }
+    /// G in its current state (a copy: SosFilter or StateSpaceFilter).
+    #[getter]
+    fn linear<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        lti_to_py(py, &self.inner.linear)
     }
     fn __repr__(&self) -> String {
         let (lo, hi) = self.inner.limits();
