@@ -31,6 +31,8 @@ duplicate keys and bare ``NaN`` / ``Infinity`` literals are ValueErrors too. ``s
 temporary file and renames it over ``path``, so a crash never leaves half a file behind.
 """
 
+# Bad file content is bad input: the library reports it as ValueError, never TypeError.
+# ruff: noqa: TRY004
 from __future__ import annotations
 
 import dataclasses
@@ -65,7 +67,7 @@ __all__ = [
 
 # ----------------------------------------------------------------------------- registry
 class _Codec:
-    __slots__ = ("kind", "encode", "decode")
+    __slots__ = ("decode", "encode", "kind")
 
     def __init__(self, kind: str, encode: Callable, decode: Callable):
         self.kind, self.encode, self.decode = kind, encode, decode
@@ -119,7 +121,7 @@ def register(kind: str) -> Callable[[type], type]:
             raise ValueError(f"kind {kind!r} is already registered")
 
         def decode(r: Reader) -> Any:
-            d = {k: r.value(k) for k in r.keys()}
+            d = {k: r.value(k) for k in r.fields()}
             try:
                 return cls.__pms_decode__(d)
             except (ValueError, TypeError, KeyError) as exc:
@@ -164,7 +166,9 @@ def _encode(obj: Any, path: str) -> Any:
     if codec is not None:
         fields = codec.encode(obj)
         if not isinstance(fields, dict) or _TAG in fields:
-            raise ValueError(f"{path}: the {codec.kind!r} encoder must return a dict without {_TAG!r}")
+            raise ValueError(
+                f"{path}: the {codec.kind!r} encoder must return a dict without {_TAG!r}"
+            )
         out = {_TAG: codec.kind}
         for k, v in fields.items():
             out[str(k)] = _encode(v, f"{path}.{k}")
@@ -180,7 +184,9 @@ def _encode(obj: Any, path: str) -> Any:
             return {k: _encode(v, f"{path}.{k}") for k, v in obj.items()}
         return {
             _TAG: "dict",
-            "items": [[_encode(k, f"{path}<key>"), _encode(v, f"{path}[{k!r}]")] for k, v in obj.items()],
+            "items": [
+                [_encode(k, f"{path}<key>"), _encode(v, f"{path}[{k!r}]")] for k, v in obj.items()
+            ],
         }
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         t = type(obj)
@@ -193,7 +199,9 @@ def _encode(obj: Any, path: str) -> Any:
                 if f.init
             },
         }
-    raise ValueError(f"{path}: cannot save an object of type {type(obj).__module__}.{type(obj).__qualname__}")
+    raise ValueError(
+        f"{path}: cannot save an object of type {type(obj).__module__}.{type(obj).__qualname__}"
+    )
 
 
 def _enc_array(a: np.ndarray, path: str) -> dict:
@@ -238,6 +246,15 @@ def dumps(obj: Any) -> str:
     return json.dumps(doc, indent=1, allow_nan=False) + "\n"
 
 
+def _file_mode(path: Path) -> int:
+    try:
+        return path.stat().st_mode & 0o777
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
 def save(obj: Any, path: str | os.PathLike) -> None:
     """Write ``obj`` to ``path`` as versioned JSON, atomically (temp file + rename).
 
@@ -248,6 +265,7 @@ def save(obj: Any, path: str | os.PathLike) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
     try:
+        os.chmod(tmp, _file_mode(path))  # mkstemp makes 0600; keep what open() would give
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
@@ -269,7 +287,7 @@ class Reader:
         self.d, self.path = d, path
         self._used: set[str] = set()
 
-    def keys(self) -> list[str]:
+    def fields(self) -> list[str]:
         return [k for k in self.d if k != _TAG]
 
     def has(self, key: str) -> bool:
@@ -302,10 +320,12 @@ class Reader:
             raise ValueError(f"{self.sub(key)}: must be {names}, got {type(v).__name__}")
         return v
 
-    def float(self, key: str, *, finite: bool = True, positive: bool = False,
-              nonneg: bool = False) -> float:
-        return _as_float(self._get(key), self.sub(key), finite=finite, positive=positive,
-                         nonneg=nonneg)
+    def float(
+        self, key: str, *, finite: bool = True, positive: bool = False, nonneg: bool = False
+    ) -> float:
+        return _as_float(
+            self._get(key), self.sub(key), finite=finite, positive=positive, nonneg=nonneg
+        )
 
     def bool(self, key: str) -> bool:
         v = self._get(key)
@@ -329,20 +349,27 @@ class Reader:
             raise ValueError(f"{self.sub(key)}: must be one of {list(choices)}, got {v!r}")
         return v
 
-    def matrix(self, key: str, *, ndim: int, shape: tuple[int | None, ...] | None = None,
-               nonneg: bool = False) -> np.ndarray:
+    def matrix(
+        self,
+        key: str,
+        *,
+        ndim: int,
+        shape: tuple[int | None, ...] | None = None,
+        nonneg: bool = False,
+    ) -> np.ndarray:
         """A nested list of finite numbers of the given rank (and shape, None = any)."""
         return _as_matrix(self._get(key), self.sub(key), ndim=ndim, shape=shape, nonneg=nonneg)
 
     def done(self) -> None:
         """Reject fields nobody read (a corrupted or foreign file)."""
-        extra = [k for k in self.keys() if k not in self._used]
+        extra = [k for k in self.fields() if k not in self._used]
         if extra:
             raise ValueError(f"{self.path}: unknown field {extra[0]!r}")
 
 
-def _as_float(v: Any, path: str, *, finite: bool = True, positive: bool = False,
-              nonneg: bool = False) -> float:
+def _as_float(
+    v: Any, path: str, *, finite: bool = True, positive: bool = False, nonneg: bool = False
+) -> float:
     if isinstance(v, dict) and v.get(_TAG) == "float":
         x = _dec_float(v, path)
     elif isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -371,7 +398,9 @@ def _as_matrix(v: Any, path: str, *, ndim: int, shape=None, nonneg: bool = False
                 raise ValueError(f"{p}: must be >= 0, got {f}")
             return f
         if not isinstance(x, list):
-            raise ValueError(f"{p}: must be a list (an array of rank {ndim - depth}), got {_show(x)}")
+            raise ValueError(
+                f"{p}: must be a list (an array of rank {ndim - depth}), got {_show(x)}"
+            )
         if shape is not None and shape[depth] is not None and len(x) != shape[depth]:
             raise ValueError(f"{p}: must have {shape[depth]} entries, got {len(x)}")
         return [walk(e, f"{p}[{i}]", depth + 1) for i, e in enumerate(x)]
@@ -411,8 +440,10 @@ def _dec_array_scalars(xs: Any, path: str) -> list[float]:
 
 def _dec_ndarray(r: Reader) -> np.ndarray:
     shape = r._get("shape")
-    if not (isinstance(shape, list) and all(isinstance(s, int) and not isinstance(s, bool)
-                                            and s >= 0 for s in shape)):
+    if not (
+        isinstance(shape, list)
+        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape)
+    ):
         raise ValueError(f"{r.sub('shape')}: must be a list of non-negative integers")
     size = math.prod(shape)
     dtype = r.str("dtype", ("float64", "complex128", "int64", "bool"))
@@ -439,8 +470,9 @@ def _dec_ndarray(r: Reader) -> np.ndarray:
                 raise ValueError(f"{r.sub('data')}: must be a list of booleans")
             vals = data
         if len(vals) != size:
-            raise ValueError(f"{r.sub('data')}: must have {size} entries for shape {shape}, "
-                             f"got {len(vals)}")
+            raise ValueError(
+                f"{r.sub('data')}: must have {size} entries for shape {shape}, got {len(vals)}"
+            )
         try:
             a = np.array(vals, dtype=dtype)
         except OverflowError:
@@ -465,8 +497,10 @@ def _decode(v: Any, path: str) -> Any:
     if kind == "float":
         return _dec_float(v, path)
     if kind == "complex":
-        c = complex(_as_float(r._get("re"), r.sub("re"), finite=False),
-                    _as_float(r._get("im"), r.sub("im"), finite=False))
+        c = complex(
+            _as_float(r._get("re"), r.sub("re"), finite=False),
+            _as_float(r._get("im"), r.sub("im"), finite=False),
+        )
         r.done()
         return c
     if kind == "tuple":
@@ -477,7 +511,9 @@ def _decode(v: Any, path: str) -> Any:
         return tuple(_decode(x, f"{path}[{i}]") for i, x in enumerate(items))
     if kind == "dict":
         items = r._get("items")
-        if not isinstance(items, list) or not all(isinstance(p, list) and len(p) == 2 for p in items):
+        if not isinstance(items, list) or not all(
+            isinstance(p, list) and len(p) == 2 for p in items
+        ):
             raise ValueError(f"{r.sub('items')}: must be a list of [key, value] pairs")
         r.done()
         out = {}
@@ -555,8 +591,12 @@ def loads(text: str, *, source: str = "<string>") -> Any:
     if not text.strip():
         raise ValueError(f"{source}: empty file")
     try:
-        doc = json.loads(text, parse_constant=_reject_constant, parse_float=_parse_float,
-                         object_pairs_hook=_no_duplicates)
+        doc = json.loads(
+            text,
+            parse_constant=_reject_constant,
+            parse_float=_parse_float,
+            object_pairs_hook=_no_duplicates,
+        )
     except RecursionError:
         raise ValueError(f"{source}: nested too deeply") from None
     except ValueError as exc:  # JSONDecodeError is a ValueError
@@ -564,14 +604,17 @@ def loads(text: str, *, source: str = "<string>") -> Any:
     if not isinstance(doc, dict):
         raise ValueError(f"{source}: not a pms file (the top level must be a JSON object)")
     if doc.get("format") != FORMAT:
-        raise ValueError(f"format: not a pms file (format is {_show(doc.get('format'))}, "
-                         f"expected {FORMAT!r})")
+        raise ValueError(
+            f"format: not a pms file (format is {_show(doc.get('format'))}, expected {FORMAT!r})"
+        )
     ver = doc.get("format_version")
     if isinstance(ver, bool) or not isinstance(ver, int):
         raise ValueError(f"format_version: must be an integer, got {_show(ver)}")
     if ver > FORMAT_VERSION or ver < 1:
-        raise ValueError(f"format_version: {ver} is not supported (this pms reads up to "
-                         f"{FORMAT_VERSION}; upgrade pms to read newer files)")
+        raise ValueError(
+            f"format_version: {ver} is not supported (this pms reads up to "
+            f"{FORMAT_VERSION}; upgrade pms to read newer files)"
+        )
     for k in doc:
         if k not in ("format", "format_version", "pms_version", "object"):
             raise ValueError(f"unknown top-level field {k!r}")
@@ -624,13 +667,15 @@ def _dec_preisach(r: Reader) -> Any:
     w = r.matrix("weights", ndim=2, nonneg=True)
     n = w.shape[0]
     if n < 1 or w.shape != (n, n):
-        raise ValueError(f"{r.sub('weights')}: must be a non-empty square (n, n) array, "
-                         f"got shape {w.shape}")
+        raise ValueError(
+            f"{r.sub('weights')}: must be a non-empty square (n, n) array, got shape {w.shape}"
+        )
     iu = np.argwhere(np.triu(w, 1) != 0)
     if len(iu):
         i, j = iu[0]
-        raise ValueError(f"{r.sub('weights')}[{i}][{j}]: above the diagonal, must be 0, "
-                         f"got {w[i, j]}")
+        raise ValueError(
+            f"{r.sub('weights')}[{i}][{j}]: above the diagonal, must be 0, got {w[i, j]}"
+        )
     u_min, u_max = r.float("u_min"), r.float("u_max")
     if not u_max > u_min:
         raise ValueError(f"{r.sub('u_max')}: must be > u_min = {u_min}, got {u_max}")
@@ -661,8 +706,9 @@ def _dec_sos(r: Reader) -> Any:
 
     sos = r.matrix("sos", ndim=2, shape=(None, 6))
     if not 1 <= sos.shape[0] <= MAX_SECTIONS:
-        raise ValueError(f"{r.sub('sos')}: must have 1..{MAX_SECTIONS} sections, "
-                         f"got {sos.shape[0]}")
+        raise ValueError(
+            f"{r.sub('sos')}: must have 1..{MAX_SECTIONS} sections, got {sos.shape[0]}"
+        )
     for i, row in enumerate(sos):
         if row[3] == 0:
             raise ValueError(f"{r.sub('sos')}[{i}][3]: a0 must be non-zero")
@@ -748,14 +794,31 @@ def _dec_composite(r: Reader) -> Any:
         raise ValueError(f"{r.sub('u_max')}: must be > u_min = {u_min}, got {u_max}")
     inner, aw = r.bool("inner"), r.bool("anti_windup")
     r.done()
-    return _wrap(r.path, lambda: CompositeController(
-        prefilter=f, inverse_filter=g, hysteresis_inverse=None if h is None else h.inverse(),
-        feedback=k, u_min=u_min, u_max=u_max, inner=inner, anti_windup=aw))
+    return _wrap(
+        r.path,
+        lambda: CompositeController(
+            prefilter=f,
+            inverse_filter=g,
+            hysteresis_inverse=None if h is None else h.inverse(),
+            feedback=k,
+            u_min=u_min,
+            u_max=u_max,
+            inner=inner,
+            anti_windup=aw,
+        ),
+    )
 
 
 _MODEL_FLOATS = {  # field → constraint, as PMSModel documents them
-    "tau": "nonneg", "amp_wn": "positive", "amp_zeta": "positive", "mech_wn": "positive",
-    "mech_zeta": "positive", "gain": "positive", "u_min": "", "u_max": "", "noise_rms": "nonneg",
+    "tau": "nonneg",
+    "amp_wn": "positive",
+    "amp_zeta": "positive",
+    "mech_wn": "positive",
+    "mech_zeta": "positive",
+    "gain": "positive",
+    "u_min": "",
+    "u_max": "",
+    "noise_rms": "nonneg",
 }
 
 
@@ -785,8 +848,10 @@ def _dec_model(r: Reader) -> Any:
         raise ValueError(f"{r.sub('u_max')}: must be > u_min = {kw['u_min']}, got {kw['u_max']}")
     kw["hysteresis"] = r.instance("hysteresis", (Preisach,))
     r.done()
-    return _wrap(r.path, lambda: PMSModel(
-        creep_zeros=tuple(zs.tolist()), creep_poles=tuple(ps.tolist()), **kw))
+    return _wrap(
+        r.path,
+        lambda: PMSModel(creep_zeros=tuple(zs.tolist()), creep_poles=tuple(ps.tolist()), **kw),
+    )
 
 
 def _enc_dt(dt: Any) -> Any:
@@ -805,11 +870,13 @@ def _dec_dt(r: Reader) -> Any:
 
 
 def _enc_control_ss(s: Any) -> dict:
-    return {"A": np.asarray(s.A, dtype=np.float64).tolist(),
-            "B": np.asarray(s.B, dtype=np.float64).tolist(),
-            "C": np.asarray(s.C, dtype=np.float64).tolist(),
-            "D": np.asarray(s.D, dtype=np.float64).tolist(),
-            "dt": _enc_dt(s.dt)}
+    return {
+        "A": np.asarray(s.A, dtype=np.float64).tolist(),
+        "B": np.asarray(s.B, dtype=np.float64).tolist(),
+        "C": np.asarray(s.C, dtype=np.float64).tolist(),
+        "D": np.asarray(s.D, dtype=np.float64).tolist(),
+        "dt": _enc_dt(s.dt),
+    }
 
 
 def _dec_control_ss(r: Reader) -> Any:
@@ -851,8 +918,10 @@ def _dec_control_tf(r: Reader) -> Any:
             raise ValueError(f"{p}: must be a non-empty [outputs][inputs][coefficients] list")
         if len({len(row) for row in v}) != 1:
             raise ValueError(f"{p}: every output must have the same number of inputs")
-        return [[_as_matrix(c, f"{p}[{i}][{j}]", ndim=1) for j, c in enumerate(row)]
-                for i, row in enumerate(v)]
+        return [
+            [_as_matrix(c, f"{p}[{i}][{j}]", ndim=1) for j, c in enumerate(row)]
+            for i, row in enumerate(v)
+        ]
 
     num, den = coeffs("num"), coeffs("den")
     if (len(num), len(num[0])) != (len(den), len(den[0])):
@@ -863,8 +932,14 @@ def _dec_control_tf(r: Reader) -> Any:
                 raise ValueError(f"{r.sub('den')}[{i}][{j}]: a denominator must be non-zero")
     dt = _dec_dt(r)
     r.done()
-    return _wrap(r.path, lambda: control.tf(num, den, dt) if len(num) * len(num[0]) > 1
-                 else control.tf(num[0][0], den[0][0], dt))
+    return _wrap(
+        r.path,
+        lambda: (
+            control.tf(num, den, dt)
+            if len(num) * len(num[0]) > 1
+            else control.tf(num[0][0], den[0][0], dt)
+        ),
+    )
 
 
 def _register_builtins() -> None:
@@ -878,18 +953,24 @@ def _register_builtins() -> None:
     )
 
     register_codec("preisach", Preisach, _enc_preisach, _dec_preisach)
-    register_codec("preisach_inverse", PreisachInverse, _enc_preisach_inverse,
-                   _dec_preisach_inverse)
+    register_codec(
+        "preisach_inverse", PreisachInverse, _enc_preisach_inverse, _dec_preisach_inverse
+    )
     register_codec("sos_filter", SosFilter, _enc_sos, _dec_sos)
     register_codec("state_space_filter", StateSpaceFilter, _enc_ss, _dec_ss)
     register_codec("plant", Plant, _enc_plant, _dec_plant)
     register_codec("composite_controller", CompositeController, _enc_composite, _dec_composite)
     # by name: neither module is imported unless such an object is saved or loaded
     register_codec("pms_model", "pms.plant.PMSModel", _enc_model, _dec_model)
-    register_codec("control.StateSpace", "control.statesp.StateSpace", _enc_control_ss,
-                   _dec_control_ss)
-    register_codec("control.TransferFunction", "control.xferfcn.TransferFunction",
-                   _enc_control_tf, _dec_control_tf)
+    register_codec(
+        "control.StateSpace", "control.statesp.StateSpace", _enc_control_ss, _dec_control_ss
+    )
+    register_codec(
+        "control.TransferFunction",
+        "control.xferfcn.TransferFunction",
+        _enc_control_tf,
+        _dec_control_tf,
+    )
 
 
 _register_builtins()
