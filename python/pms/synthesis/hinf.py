@@ -64,7 +64,8 @@ def as_statespace(sys, name: str = "P") -> control.StateSpace:
     if not isinstance(sys, control.StateSpace):
         raise ValueError(  # noqa: TRY004 (the package contract: bad input is a ValueError)
             f"{name} must be a python-control StateSpace or TransferFunction, "
-                         f"got {type(sys).__name__}")
+            f"got {type(sys).__name__}"
+        )
     if control.isdtime(sys, strict=True):
         raise ValueError(f"{name} is discrete-time (dt = {sys.dt}); a continuous-time system "
                          "is required")
