@@ -249,7 +249,8 @@ class DKResult:
 
 def dk_iteration(P, *, nmeas: int, ncon: int, blocks, omega, max_iter: int = 10,
                  d_order: int = 4, fit_tol: float = 0.02, gamma_rel: float = 1.002,
-                 stall_tol: float = 0.005, patience: int = 2, progress: bool = True) -> DKResult:
+                 stall_tol: float = 0.005, patience: int = 2, progress: bool = True,
+                 post=None) -> DKResult:
     """µ-synthesis by D-K iteration.
 
     Parameters
@@ -271,6 +272,11 @@ def dk_iteration(P, *, nmeas: int, ncon: int, blocks, omega, max_iter: int = 10,
         at once when it is below 1, after ``patience`` such iterations otherwise.
     progress : bool
         Print one line per iteration.
+    post : callable, optional
+        Applied to each synthesised controller before the µ analysis (e.g. order reduction):
+        the D-scales are then those of the post-processed loop, and the best post-processed
+        controller is returned. A post-processed controller that does not stabilise the loop
+        counts as µ = inf.
 
     Returns
     -------
@@ -295,11 +301,17 @@ def dk_iteration(P, *, nmeas: int, ncon: int, blocks, omega, max_iter: int = 10,
     for it in range(1, max_iter + 1):
         t0 = time.perf_counter()
         res = hinf(Pd, nmeas, ncon, gamma_rel=gamma_rel)
-        mu, d = closed_loop_mu(P, res.K, blocks, w, nmeas=nmeas, ncon=ncon)
+        K = res.K if post is None else as_statespace(post(res.K), "post(K)")
+        mu, d = closed_loop_mu(P, K, blocks, w, nmeas=nmeas, ncon=ncon)
         peak = float(mu.max())
+        cl = lft_lower(P, K, nmeas, ncon)
+        if cl.nstates and np.max(np.linalg.eigvals(np.asarray(cl.A)).real) >= 0:
+            if best is None:
+                raise ValueError("post(K) does not stabilise the loop in the first iteration")
+            peak = np.inf
         improved = best is None or peak < best.mu_peak * (1.0 - stall_tol)
         if best is None or peak < best.mu_peak:
-            best = DKResult(K=res.K, mu_peak=peak, gamma=res.gamma, mu=mu, d_scales=d,
+            best = DKResult(K=K, mu_peak=peak, gamma=res.gamma, mu=mu, d_scales=d,
                             fits=fits, history=history)
         # D step: fit each block's scale (the last is the reference, d = 1), weighted towards
         # the frequencies where µ is large, which are the ones the next K step must push down
@@ -310,11 +322,11 @@ def dk_iteration(P, *, nmeas: int, ncon: int, blocks, omega, max_iter: int = 10,
         Pd = _scale_plant(P, fits, blocks, nmeas, ncon)
         seconds = time.perf_counter() - t0
         history.append({"iteration": it, "gamma": res.gamma, "mu_peak": peak,
-                        "order": res.K.nstates, "d_orders": [f.order for f in fits[:-1]],
+                        "order": K.nstates, "d_orders": [f.order for f in fits[:-1]],
                         "seconds": seconds})
         if progress:
             print(f"D-K {it:2d}: gamma = {res.gamma:.4f}  mu_peak = {peak:.4f}  "
-                  f"K order = {res.K.nstates:2d}  next D orders = {history[-1]['d_orders']}  "
+                  f"K order = {K.nstates:2d}  next D orders = {history[-1]['d_orders']}  "
                   f"({seconds:.2f} s)", flush=True)
         stalls = 0 if improved else stalls + 1
         if not improved and it > 1 and (best.mu_peak < 1.0 or stalls >= patience):

@@ -260,7 +260,7 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
                     wr: float = 0.1, wn: float = 1e-4, reference_hz: float | None = None,
                     reference_gain: float = 15.0, reference_zeta: float = 0.05,
                     min_excursion: float = 0.25, simplify: bool = True, omega=None,
-                    max_iter: int = 8, d_order: int = 2, fast_hz: float = 1e4,
+                    max_iter: int = 8, d_orders=(2, 0), fast_hz: float = 1e4,
                     progress: bool = False) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -284,9 +284,11 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
     The design uses ``model.G_ev()`` (no creep; the creep is a slow ≈10 % gain change with unity
     high-frequency gain that the integral action removes) when ``simplify`` and the model has
     it, else ``model.G()``; the margins and the robust-stability scan use the full ``model.G()``.
-    ``method="dk"`` runs µ-synthesis (:func:`dk_iteration`); ``"mixsyn"`` one H∞ synthesis on
-    the same plant (all channels lumped in one full block). K_full is reduced to ≤ ``order``
-    states (modes above ``fast_hz`` residualised first, then balanced truncation keeping DC).
+    ``method="dk"`` runs µ-synthesis (:func:`dk_iteration`) once per D-scale order in
+    ``d_orders``; ``"mixsyn"`` one H∞ synthesis on the same plant (all channels lumped in one
+    full block). Each K_full is reduced to ≤ ``order`` states (modes above ``fast_hz``
+    residualised first, then balanced truncation keeping DC, and a |T|-weighted refit), and the
+    reduced controller with the smallest robust-performance µ is returned with its K_full.
 
     Returns a :class:`FeedbackDesign` with ``K`` (reduced; u = K·(r − y), V per µm), ``K_full``,
     ``k_h``, ``w_u``, ``hysteresis`` (the whole sector), ``mu_peak`` (robust-performance µ of the
@@ -320,17 +322,26 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
         if reference_hz is not None:
             omega = np.sort(np.append(omega, 2 * np.pi * reference_hz * np.linspace(0.9, 1.1, 21)))
     omega = check_omega(omega)
+    designs = []  # (K_full, gamma, history, µ of K_full)
     if method == "dk":
-        res = dk_iteration(P, nmeas=1, ncon=1, blocks=PIEZO_BLOCKS, omega=omega,
-                           max_iter=max_iter, d_order=d_order, progress=progress)
-        K_full, gamma, history, mu_full = res.K, res.gamma, res.history, res.mu_peak
+        for d_order in d_orders:
+            res = dk_iteration(P, nmeas=1, ncon=1, blocks=PIEZO_BLOCKS, omega=omega,
+                               max_iter=max_iter, d_order=int(d_order), progress=progress)
+            designs.append((res.K, res.gamma, res.history, res.mu_peak))
     else:
         r = hinf(P, 1, 1)
-        K_full, gamma = r.K, r.gamma
-        mu_full = float(closed_loop_mu(P, K_full, PIEZO_BLOCKS, omega)[0].max())
-        history = [{"iteration": 1, "gamma": gamma, "mu_peak": mu_full,
-                    "order": K_full.nstates, "seconds": float("nan")}]
-    K, mu = _best_reduction(P, K_full, order, omega, G_design, hg.k_h, fast_hz)
+        mu_full = float(closed_loop_mu(P, r.K, PIEZO_BLOCKS, omega)[0].max())
+        designs.append((r.K, r.gamma, [{"iteration": 1, "gamma": r.gamma, "mu_peak": mu_full,
+                                         "order": r.K.nstates, "seconds": float("nan")}],
+                        mu_full))
+    # a higher D-scale order lowers µ of K_full but makes K_full harder to reduce: reduce each
+    # design and keep the one whose *reduced* controller has the smallest µ
+    best = None
+    for K_full, gamma, history, mu_full in designs:
+        K, mu = _best_reduction(P, K_full, order, omega, G_design, hg.k_h, fast_hz)
+        if best is None or mu.max() < best[1].max():
+            best = (K, mu, K_full, gamma, history, mu_full)
+    K, mu, K_full, gamma, history, mu_full = best
     margins = loop_margins(G_full, K, hg.k_h)
     gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
     rs = [loop_margins(G_full, K, k)["stable"] for k in gains]
