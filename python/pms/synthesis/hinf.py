@@ -137,7 +137,15 @@ def hinf(P, nmeas: int, ncon: int, *, gamma_rel: float = 1.05, gamma_max: float 
         raise ValueError(f"rtol must be in (0, 1), got {rtol}")
     # γ is bounded below by the direct feedthrough that no controller can touch; start above it
     p, m = P.noutputs, P.ninputs
-    D11 = np.asarray(P.D)[: p - nmeas, : m - ncon]
+    Dm = np.asarray(P.D, float)
+    D11 = Dm[: p - nmeas, : m - ncon]
+    # SB10AD does not always report a rank-deficient D12 / D21 as such (it can end in "no
+    # stabilising controller"), so check them here, with its tolerance √eps
+    tol = np.sqrt(np.finfo(float).eps) * max(1.0, np.linalg.norm(Dm, 2))
+    if np.linalg.matrix_rank(Dm[: p - nmeas, m - ncon:], tol) < ncon:
+        raise ValueError(f"H∞ synthesis: {_STRUCTURAL[3]}")
+    if np.linalg.matrix_rank(Dm[p - nmeas:, : m - ncon], tol) < nmeas:
+        raise ValueError(f"H∞ synthesis: {_STRUCTURAL[4]}")
     lo = 0.0
     hi = max(1.0, 2.0 * np.linalg.norm(D11, 2)) if D11.size else 1.0
     sol = _try(P, nmeas, ncon, hi)
