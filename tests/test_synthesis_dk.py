@@ -72,6 +72,7 @@ def test_hinf_first_order_known_gamma():
     # our K closes the same loop as python-control's hinfsyn convention (u = K y)
     K2, _, g2, _ = control.hinfsyn(P, 1, 1)
     assert g2 == pytest.approx(r.gamma_opt, rel=0.01)
+    assert np.all(np.real(lft_lower(P, K2, 1, 1).poles()) < 0)
 
 
 def test_hinf_bad_input():
