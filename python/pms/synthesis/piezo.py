@@ -201,7 +201,8 @@ def loop_margins(G, K, k: float = 1.0) -> dict:
     L = control.ss(k * control.ss(G) * control.ss(K))
     cl = control.feedback(L, 1)
     stable = bool(np.all(np.linalg.eigvals(np.asarray(cl.A)).real < 0)) if cl.nstates else True
-    gm, pm, _, _, wc, _ = control.stability_margins(L, returnall=False)
+    with np.errstate(over="ignore", invalid="ignore"):  # its polynomial step on high orders
+        gm, pm, _, _, wc, _ = control.stability_margins(L, returnall=False)
 
     def absS(f):
         Lj = complex(freqresp(L, [2 * np.pi * f])[0, 0, 0])
@@ -258,7 +259,7 @@ class FeedbackDesign:
 
 def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=None,
                     wr: float = 0.1, wn: float = 1e-4, reference_hz: float | None = None,
-                    reference_gain: float = 15.0, reference_zeta: float = 0.05,
+                    reference_gain: float = 5.0, reference_zeta: float = 0.05,
                     min_excursion: float = 0.25, simplify: bool = True, omega=None,
                     max_iter: int = 8, d_orders=(2, 0), fast_hz: float = 1e4,
                     progress: bool = False) -> FeedbackDesign:
