@@ -22,12 +22,16 @@ bindings accept it directly). Its surface:
   (len(u), n(n+1)/2), columns in ``np.tril_indices(n)`` order, with
   ``Preisach(w, ...).apply(u) == offset + Φ @ w[np.tril_indices(n)]`` for a fresh operator.
 
+In step mode an input within 1e-9 cells of a grid edge counts as that edge, so inputs computed
+as ``u_min + k*h`` in floating point switch relay k as intended.
+
 The memory keeps at most ``capacity = 2n + 4`` extrema: exact for ever in step mode; in linear
 mode, when full, the inner pair enclosing the smallest corner rectangle of the Preisach plane is
 forgotten (see crates/pms-core/src/preisach/staircase.rs).
 
 ``PreisachInverse.apply(y)`` returns the inputs that make Γ produce ``y`` from the same memory
-(Γ(Γ⁻¹(y)) = y to ~1e-12 of the span in linear mode). Targets beyond reach clamp to
+(Γ(Γ⁻¹(y)) = y to ~1e-12 of the span in linear mode; exact in step mode whenever some edge
+produces the target; not guaranteed on the rare step where a full linear-mode memory merges). Targets beyond reach clamp to
 ``u_min`` / ``u_max``; where several inputs reach the target (flat branches, and always in step
 mode) the one nearest the current input is returned — in step mode the smallest grid edge whose
 output reaches the target on a rise (the largest on a fall).

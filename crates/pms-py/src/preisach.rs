@@ -9,6 +9,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::IntoPyDict;
 
+type ArrayPair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 fn perr(e: PreisachError) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
@@ -228,11 +230,7 @@ impl PyPreisach {
     /// The major loop: `n_points` inputs rising from u_min to u_max then `n_points` falling
     /// back, applied to a fresh copy from negative saturation. Returns (u, y).
     #[pyo3(signature = (n_points = 201))]
-    fn major_loop<'py>(
-        &self,
-        py: Python<'py>,
-        n_points: usize,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    fn major_loop<'py>(&self, py: Python<'py>, n_points: usize) -> PyResult<ArrayPair<'py>> {
         if n_points < 2 {
             return Err(PyValueError::new_err("n_points must be at least 2"));
         }
@@ -287,7 +285,7 @@ impl PyPreisach {
         }
         let center = center.unwrap_or(0.5 * (u_min + u_max));
         let spread = spread.unwrap_or(u_max - u_min);
-        if !center.is_finite() || !(spread.is_finite() && spread > 0.0) {
+        if !(center.is_finite() && spread.is_finite() && spread > 0.0) {
             return Err(PyValueError::new_err(
                 "center must be finite and spread finite and > 0",
             ));

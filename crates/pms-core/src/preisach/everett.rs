@@ -182,7 +182,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
         if self.interpolation == Interpolation::Step {
             let r = floor_u(x + 0.5) as f64;
             let d = x - r;
-            if -EDGE_SNAP <= d && d <= EDGE_SNAP {
+            if (-EDGE_SNAP..=EDGE_SNAP).contains(&d) {
                 return r;
             }
         }
@@ -233,7 +233,8 @@ impl<T: AsRef<[f64]>> Everett<T> {
 
     #[inline(always)]
     fn everett_linear(&self, a: f64, b: f64) -> f64 {
-        if !(a > b) {
+        // a ≤ b (or NaN): an empty triangle.
+        if a.partial_cmp(&b) != Some(core::cmp::Ordering::Greater) {
             return 0.0;
         }
         let (p, s) = self.split(a);
