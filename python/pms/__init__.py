@@ -5,7 +5,15 @@ user-facing API and rad/s inside transfer functions.
 """
 
 from pms import _core
+from pms.discretize import discretize, feedforward_filters, group_delay_samples
+from pms.plant import PMSModel
 
 __version__ = _core.__version__
 
-__all__ = ["__version__"]
+__all__ = [
+    "PMSModel",
+    "__version__",
+    "discretize",
+    "feedforward_filters",
+    "group_delay_samples",
+]
