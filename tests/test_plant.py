@@ -50,7 +50,7 @@ def test_paper_matches_eqs_23_24(paper):
     np.testing.assert_allclose(_resp(paper.G_c()), _resp(g_c), rtol=1e-10)
     np.testing.assert_allclose(_resp(paper.G()), _resp(g_c * g_ev), rtol=1e-9)
     # poles and zeros of the exact zpk against the printed factors
-    z, p, k = paper.zpk()
+    z, p, _k = paper.zpk()
     np.testing.assert_allclose(np.sort(-z.real), [0.0146, 0.172, 0.241, 1.07, 18.29])
     quad = sorted(
         [np.real(np.poly(p[np.abs(p.imag) > 0][i : i + 2])) for i in (0, 2)], key=lambda c: c[2]
@@ -165,20 +165,20 @@ def test_from_physical_hand_computed():
 
 
 def test_from_physical_rejects_nonsense():
-    args = dict(
-        R_V=10.0,
-        L_V=1e-3,
-        C_V=1e-6,
-        R=50.0,
-        C=2e-6,
-        T_em=5e6,
-        M=0.1,
-        K_p=1e8,
-        C_p=1e3,
-        K_f=1e5,
-        C_f=10.0,
-        N=10.0,
-    )
+    args = {
+        "R_V": 10.0,
+        "L_V": 1e-3,
+        "C_V": 1e-6,
+        "R": 50.0,
+        "C": 2e-6,
+        "T_em": 5e6,
+        "M": 0.1,
+        "K_p": 1e8,
+        "C_p": 1e3,
+        "K_f": 1e5,
+        "C_f": 10.0,
+        "N": 10.0,
+    }
     for name, bad in (("M", 0.0), ("L_V", -1.0), ("C", math.nan), ("K_f", -5.0)):
         with pytest.raises(ValueError, match=name):
             PMSModel.from_physical(**{**args, name: bad})
