@@ -42,6 +42,7 @@ __all__ = [
     "group_delay_samples",
     "sos_frequency_response",
     "zoh",
+    "zoh_delta",
     "zpk_to_sos",
 ]
 
@@ -49,6 +50,8 @@ __all__ = [
 _IMAG_TOL = 1e-10
 # Real z-plane poles closer than this to z = 1 get first-order sections of their own.
 _SLOW = 0.05
+# Largest accepted mismatch between a computed ZOH zpk and its state-space model.
+_ZPK_TOL = 1e-6
 
 
 # ----------------------------------------------------------------------------- validation
@@ -350,16 +353,38 @@ def cascade_realization(zeros, poles, gain) -> tuple[np.ndarray, ...]:
     return A, B, C * k, D * k
 
 
+def _phi1_times_t(A: np.ndarray, T: float) -> np.ndarray:
+    """T·φ1(A T) = ∫_0^T e^{A t} dt, from expm([[A T, T I], [0, 0]]) (no I - e^{AT} cancellation)."""
+    n = A.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = A * T
+    M[:n, n:] = np.eye(n) * T
+    return scipy.linalg.expm(M)[:n, n:]
+
+
 def zoh(A, B, C, D, T: float) -> tuple[np.ndarray, ...]:
-    """Zero-order-hold discretisation (A_d, B_d, C, D) from expm([[A, B], [0, 0]] T), float64."""
+    """Zero-order-hold discretisation (A_d, B_d, C, D), float64.
+
+    A_d = I + A·Γ and B_d = Γ·B with Γ = ∫_0^T e^{A t} dt from the matrix exponential of an
+    augmented matrix: exact at the samples for a held input, and A_d - I keeps full relative
+    precision for slow poles (it is a product, not the difference of two numbers near 1).
+    """
     A = np.asarray(A, float)
     B = np.asarray(B, float)
-    n, m = A.shape[0], B.shape[1]
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A * T
-    M[:n, n:] = B * T
-    E = scipy.linalg.expm(M)
-    return E[:n, :n], E[:n, n:], np.asarray(C, float), np.asarray(D, float)
+    n = A.shape[0]
+    G1 = _phi1_times_t(A, T)
+    return np.eye(n) + A @ G1, G1 @ B, np.asarray(C, float), np.asarray(D, float)
+
+
+def zoh_delta(A, B, C, D, T: float) -> tuple[np.ndarray, ...]:
+    """The ZOH model in delta-operator form (A_δ, B_δ, C, D): δx = (x[k+1] - x[k])/T.
+
+    A_δ = (A_d - I)/T and B_δ = B_d/T, computed without the cancellation; A_δ → A as T → 0,
+    which is what firmware with slow poles should step (see docs/numerics.md).
+    """
+    A = np.asarray(A, float)
+    G1 = _phi1_times_t(A, T)
+    return A @ G1 / T, G1 @ np.asarray(B, float) / T, np.asarray(C, float), np.asarray(D, float)
 
 
 # --------------------------------------------------------------------------- zpk -> sos
@@ -483,10 +508,34 @@ def discrete_zpk(sys, fs: float, method: str = "zoh", prewarp_hz: float | None =
         if prewarp_hz is not None:
             raise ValueError("prewarp_hz applies to method='tustin' only")
         A, B, C, D = cascade_realization(z, p, k)
-        Ad, Bd, Cd, Dd = zoh(A, B, C, D, T)
+        # Zeros from the delta-operator form: in z the first Markov parameter C·B_d shrinks
+        # like T^r and falls below the rank tolerance of the zero computation at high rates;
+        # in δ = (z - 1)/T the model stays scaled like the continuous one.
+        Ae, Be, Ce, De = zoh_delta(A, B, C, D, T)
+        zeta = _ss_zeros(Ae, Be, Ce, De)
+        n_expected = len(p) - 1 if De[0, 0] == 0 else len(p)
+        if len(zeta) != n_expected and abs(Ce @ Be)[0, 0] > 0:
+            raise ValueError(
+                f"ZOH zeros lost at fs = {fs} Hz ({len(zeta)} found, {n_expected} expected): "
+                "the sample rate is too high for this system's dynamic range"
+            )
+        zd = 1.0 + T * zeta
         pd = np.exp(p * T)
-        zd = _ss_zeros(Ad, Bd, Cd, Dd)
-        kd = _match_gain(zd, pd, lambda x: _ss_eval(Ad, Bd, Cd, Dd, x), _probe_points_z())
+        H = lambda x: _ss_eval(Ae, Be, Ce, De, (x - 1.0) / T)
+        kd = _match_gain(zd, pd, H, _probe_points_z())
+        # The zeros come from an orthogonal reduction that is accurate norm-wise only; when
+        # the dynamics sit decades below fs the sampling zeros lose digits. Check the zpk
+        # against the state-space model and refuse rather than return a wrong filter.
+        probes = [x for x in _probe_points_z() if np.min(np.abs(x - pd), initial=1.0) > 1e-3]
+        ref = np.array([H(x) for x in probes])
+        got = np.array([kd * _zpk_eval(zd, pd, x) for x in probes])
+        err = np.max(np.abs(got - ref)) / max(np.max(np.abs(ref)), 1e-300)
+        if err > _ZPK_TOL:
+            raise ValueError(
+                f"ZOH zeros inaccurate at fs = {fs} Hz (zpk vs state space {err:.1e}): the "
+                "dynamics are too slow for this rate in zpk/SOS form; use zoh() and a "
+                "StateSpaceFilter instead"
+            )
         return zd, pd, kd
     if method == "tustin":
         fs_eff = fs
