@@ -5,13 +5,19 @@ user-facing API and rad/s inside transfer functions.
 """
 
 from pms import _core
+from pms._core import SosFilter, StateSpaceFilter
 from pms.discretize import discretize, feedforward_filters, group_delay_samples
+from pms.hysteresis import Preisach, PreisachInverse
 from pms.plant import PMSModel
 
 __version__ = _core.__version__
 
 __all__ = [
     "PMSModel",
+    "Preisach",
+    "PreisachInverse",
+    "SosFilter",
+    "StateSpaceFilter",
     "__version__",
     "discretize",
     "feedforward_filters",
