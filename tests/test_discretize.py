@@ -135,7 +135,9 @@ def stable_systems(draw):
     n = len(poles)
     m = draw(st.integers(0, n))
     zeros = [draw(st.floats(-3000.0, 3000.0)) for _ in range(m)]
-    return np.array(zeros, complex), np.array(poles, complex), draw(st.floats(0.1, 1e3))
+    # gain so that |G| is of order one at low frequency, whatever the pole magnitudes
+    k = draw(st.floats(0.1, 10.0)) * np.prod(np.abs(poles)) / np.prod(np.maximum(np.abs(zeros), 1))
+    return np.array(zeros, complex), np.array(poles, complex), float(k)
 
 
 @settings(max_examples=40, deadline=None)
@@ -149,7 +151,7 @@ def test_zoh_sos_equals_exact_zoh(sys_zpk, fs):
     except ValueError as e:
         # allowed only for dynamics far below the rate with a high relative degree
         assert "ZOH zeros" in str(e)
-        assert np.max(np.abs(p)) / (2 * np.pi * fs) < 1e-2 and len(p) - len(z) >= 3
+        assert np.min(np.abs(p)) / fs < 1e-3 and len(p) - len(z) >= 3
         return
     # independent ZOH: scipy on python-control's own realisation of the transfer function
     ref_ss = control.ss(G)

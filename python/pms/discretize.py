@@ -157,18 +157,28 @@ def _ss_eval(A, B, C, D, x: complex) -> complex:
     return complex(C[0] @ v + D[0, 0])
 
 
-def _ss_zeros(A, B, C, D) -> np.ndarray:
-    """Finite transmission zeros of a SISO (A, B, C, D), by slycot's AB08ND reduction + QZ."""
+def _ss_zeros(A, B, C, D, *, relative_degree_one: bool = False) -> np.ndarray:
+    """Finite transmission zeros of a SISO (A, B, C, D): generalised eigenvalues of the
+    system pencil ([A B; C D], diag(I, 0)) by QZ.
+
+    With ``relative_degree_one`` (D = 0, C B != 0 however small, as for the delta-operator
+    ZOH model) there are exactly n - 1 finite zeros and the n - 1 smallest eigenvalues are
+    taken; rank-revealing reductions (slycot's AB08ND) drop the large sampling zeros there
+    because C B shrinks like T^(r-1). Otherwise eigenvalues with |beta| ~ 0 are infinite.
+    """
     n = A.shape[0]
     if n == 0:
         return np.array([], complex)
-    from slycot import ab08nd
-
-    out = ab08nd(n, 1, 1, A, B, C, D)
-    nu = out[0]
-    if nu == 0:
-        return np.array([], complex)
-    return scipy.linalg.eigvals(out[8][:nu, :nu], out[9][:nu, :nu]).astype(complex)
+    L = np.block([[A, B], [C, D]])
+    M = np.zeros_like(L)
+    M[:n, :n] = np.eye(n)
+    alpha, beta = scipy.linalg.eig(L, M, right=False, homogeneous_eigvals=True)
+    mag = np.abs(alpha) / np.maximum(np.abs(beta), 1e-300)
+    if relative_degree_one and D[0, 0] == 0 and (C @ B)[0, 0] != 0:
+        keep = np.argsort(mag)[: n - 1]
+    else:
+        keep = np.flatnonzero(np.abs(beta) * 1e10 * (1.0 + np.linalg.norm(L, 1)) > np.abs(alpha))
+    return (alpha[keep] / beta[keep]).astype(complex)
 
 
 def _zpk_eval(z, p, x: complex) -> complex:
@@ -320,8 +330,8 @@ def cascade_realization(zeros, poles, gain) -> tuple[np.ndarray, ...]:
     A cascade of scaled sections, block lower-triangular: first-order sections
     ``x' = -a x + |a| u`` (and the dipole form ``y = u + (c - a)/|a| x`` when a zero is paired
     with the pole), second-order sections in the scaled form ``(x, x'/w)``. Strictly proper
-    sections are normalised to unit DC gain, biproper ones to unit high-frequency gain, and
-    the remaining gain scales the output. Fast sections come first, slow (creep) sections last.
+    sections are scaled to a unit peak of |H| over DC and their natural frequency, biproper
+    ones keep unit high-frequency gain, and the remaining gain scales the output. Fast sections come first, slow (creep) sections last.
     """
     z = np.asarray(zeros, complex).ravel()
     p = np.asarray(poles, complex).ravel()
@@ -338,13 +348,12 @@ def cascade_realization(zeros, poles, gain) -> tuple[np.ndarray, ...]:
     k = float(gain)
     for zs, ps in sections:
         A, B, C, D = _section_ss(zs, ps)
-        if len(zs) < len(ps):  # strictly proper: unit DC gain, else unit gain at |p|
-            dc = _ss_eval(A, B, C, D, 0.0) if np.all(np.abs(ps) > 0) else None
-            if dc is None or dc == 0 or not np.isfinite(dc):
-                ref = max(abs(x) for x in ps) or 1.0
-                g = abs(_ss_eval(A, B, C, D, 1j * ref))
-            else:
-                g = dc.real
+        if len(zs) < len(ps):
+            # strictly proper: scale to unit peak of |H| over DC and the natural frequency
+            # (robust to integrators and to zeros at the origin)
+            wn = max(abs(x) for x in ps) or 1.0
+            pts = [1j * wn] + ([0.0] if np.all(np.abs(ps) > 0) else [])
+            g = max(abs(_ss_eval(A, B, C, D, x)) for x in pts)
             C = C / g
             D = D / g
             k *= g
@@ -407,9 +416,10 @@ def zpk_to_sos(zeros, poles, gain) -> np.ndarray:
 
     Complex pole pairs make biquads; every slow real pole (|1 - p| < 0.05) gets a first-order
     section (b2 = a2 = 0) with its nearest zero, so poles near z = 1 keep their distance from 1
-    to full float64 precision; the other real poles share biquads. A section with fewer zeros than poles carries the corresponding pure
-    delay in its numerator (no zeros are added at the origin). Strictly proper sections are
-    normalised to unit DC gain where that is defined; the overall gain goes into the first.
+    to full float64 precision; the other real poles share biquads. A section with fewer zeros
+    than poles carries the corresponding pure delay in its numerator (no zeros are added at
+    the origin). Each section is scaled to a unit peak of |H| over DC, its pole angle and
+    Nyquist; the overall gain goes into the first section.
     """
     z = np.asarray(zeros, complex).ravel()
     p = np.asarray(poles, complex).ravel()
@@ -424,12 +434,15 @@ def zpk_to_sos(zeros, poles, gain) -> np.ndarray:
     k = float(gain)
     for zs, ps in sections:
         row = _section_sos(zs, ps)
+        # scale to unit peak of |H| over DC, the pole angle and Nyquist (never ~0)
+        th = max(abs(np.angle(x)) for x in ps)
+        zi = np.exp(-1j * np.array([0.0, th, np.pi]))
         b, a = row[:3], row[3:]
-        dc_b, dc_a = b.sum(), a.sum()
-        if dc_a != 0 and dc_b != 0 and np.isfinite(dc_b / dc_a):
-            g = dc_b / dc_a
-            row[:3] /= g
-            k *= g
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h = np.abs(np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi))
+        g = float(np.max(h[np.isfinite(h)]))
+        row[:3] /= g
+        k *= g
         rows.append(row)
     sos = np.array(rows)
     sos[0, :3] *= k
@@ -512,7 +525,7 @@ def discrete_zpk(sys, fs: float, method: str = "zoh", prewarp_hz: float | None =
         # like T^r and falls below the rank tolerance of the zero computation at high rates;
         # in δ = (z - 1)/T the model stays scaled like the continuous one.
         Ae, Be, Ce, De = zoh_delta(A, B, C, D, T)
-        zeta = _ss_zeros(Ae, Be, Ce, De)
+        zeta = _ss_zeros(Ae, Be, Ce, De, relative_degree_one=True)
         n_expected = len(p) - 1 if De[0, 0] == 0 else len(p)
         if len(zeta) != n_expected and abs(Ce @ Be)[0, 0] > 0:
             raise ValueError(
