@@ -148,28 +148,19 @@ def step_responses(path, model=None, *, fs_fast=200e3, fast_ms=12.0, creep_s=600
     return _save(fig, path)
 
 
-def creep_drift(
-    path,
-    model=None,
-    *,
-    fs=2e3,
-    seconds=120.0,
-    freq_hz=0.1,
-    center=None,
-    max_amplitude=60.0,
-    seed=None,
-) -> Path:
+def creep_drift(path, model=None, *, fs=2e3, seconds=120.0, freq_hz=0.1, seed=None) -> Path:
     """Fig. 9: the whole plant under a slow sine of growing amplitude; y drifts from Γ(u).
 
-    u = centre + A(t)·sin(2π f t) with A rising linearly to ``max_amplitude``. Top: u.
-    Middle: y (Γ then G, with LVDT noise if ``seed`` is given) against Γ(u) scaled by k_ev:
-    the gap is the creep drift. Bottom: y against u, loops drifting upwards.
+    u = u_min + A(t)·(1 − cos 2π f t) with A rising linearly to half the amplifier range, so
+    the drive starts at rest at u_min and its mean rises. Top: u. Middle: y (Γ then G, with
+    LVDT noise if ``seed`` is given) against k_ev·Γ(u): the gap is the creep drift. Bottom: y
+    against u, the loops drifting upwards.
     """
     model = _model(model)
-    center = 0.5 * (model.u_min + model.u_max) if center is None else float(center)
     n = int(seconds * fs)
     t = np.arange(n) / fs
-    u = center + max_amplitude * (t / seconds) * np.sin(2 * np.pi * freq_hz * t)
+    amp = 0.5 * (model.u_max - model.u_min) * t / seconds
+    u = model.u_min + amp * (1 - np.cos(2 * np.pi * freq_hz * t))
     y = model.simulate(u, fs, noise=seed is not None, seed=seed)
     H = model.hysteresis.copy()
     H.reset()
