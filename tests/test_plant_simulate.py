@@ -35,7 +35,7 @@ def test_simulate_matches_independent_zoh(paper):
     Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((S.A, S.B, S.C, S.D), 1 / fs, "zoh")
     _, y_ref, _ = scipy.signal.dlsim((Ad, Bd, Cd, Dd, 1 / fs), v)
     span = 80.0
-    assert np.max(np.abs(y - y_ref[:, 0])) <= 1e-9 * span
+    assert np.max(np.abs(y - y_ref[:, 0])) <= 1e-10 * span
     assert np.max(np.abs(y)) > 50  # the run did something
 
 
@@ -46,7 +46,7 @@ def test_exact_at_the_samples_across_rates(paper):
     y_slow = paper.simulate(np.full(int(t_end * 10e3), 60.0), 10e3)
     y_fast = paper.simulate(np.full(int(t_end * 1e6), 60.0), 1e6)
     common = y_fast[::100]
-    assert np.max(np.abs(common - y_slow)) <= 1e-8 * np.max(np.abs(y_slow))
+    assert np.max(np.abs(common - y_slow)) <= 1e-11 * np.max(np.abs(y_slow))
     # the first sample is zero: G is strictly proper and starts at rest
     assert y_slow[0] == 0.0 and y_fast[0] == 0.0
 

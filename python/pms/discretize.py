@@ -24,6 +24,7 @@ in positive powers of z (``H(z) = k * prod(z - z_i) / prod(z - p_i)``), SOS rows
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import control
 import numpy as np
@@ -594,23 +595,23 @@ def bessel_prefilter(order: int, prefilter_hz: float) -> control.TransferFunctio
     return control.zpk(z, p, k)
 
 
+@dataclass(frozen=True)
 class FeedforwardDesign:
     """The sampled-plant feed-forward design behind :func:`feedforward_filters`.
 
-    Attributes (z-plane, positive powers of z): ``inverse_zpk`` and ``prefilter_zpk`` as
-    (zeros, poles, gain); ``plant_zpk`` the ZOH model of G; ``uncancelled_zeros`` the
-    sampling zeros that ZPETC does not invert; ``preview_samples`` the pure delay that makes
-    the inverse causal; ``prefilter_continuous`` the designed F(s); ``fs``.
+    z-plane, positive powers of z: ``plant_zpk`` the ZOH model of G, ``inverse_zpk`` and
+    ``prefilter_zpk`` as (zeros, poles, gain); ``uncancelled_zeros`` the sampling zeros that
+    ZPETC does not invert; ``preview_samples`` the pure delay that makes the inverse causal;
+    ``prefilter_continuous`` the designed F(s); ``fs`` in Hz.
     """
 
-    def __init__(self, fs, plant_zpk, inverse_zpk, prefilter_zpk, uncancelled, preview, F):
-        self.fs = fs
-        self.plant_zpk = plant_zpk
-        self.inverse_zpk = inverse_zpk
-        self.prefilter_zpk = prefilter_zpk
-        self.uncancelled_zeros = uncancelled
-        self.preview_samples = preview
-        self.prefilter_continuous = F
+    fs: float
+    plant_zpk: tuple
+    inverse_zpk: tuple
+    prefilter_zpk: tuple
+    uncancelled_zeros: np.ndarray
+    preview_samples: int
+    prefilter_continuous: control.TransferFunction
 
     @property
     def inverse_sos(self) -> np.ndarray:
