@@ -33,9 +33,11 @@ __all__ = ["DEFAULT_GRID", "PMSModel", "default_hysteresis"]
 DEFAULT_GRID = 50
 
 # The default density (Preisach.gaussian): 80 µm major-loop span of Γ, mass near the diagonal.
-# Measured (tests/test_plant.py): max vertical gap of the major loop / span = DEFAULT_WIDTH_RATIO.
+# Relay widths α − β spread with a standard deviation of 13.2 % of the input range (18.5 V over
+# [-20, 120] V), which gives a hysteresis width (max vertical gap of the major loop / span) of
+# 12.2 % (tests/test_plant.py checks 10-15 %).
 _DEFAULT_SPAN_UM = 80.0
-_DEFAULT_WIDTH = 18.5  # V: std of the relay widths α − β
+_DEFAULT_WIDTH_FRACTION = 18.5 / 140.0
 
 
 def default_hysteresis(
@@ -43,8 +45,9 @@ def default_hysteresis(
 ):
     """The documented default Preisach density.
 
-    A Gaussian ridge along the diagonal of the Preisach plane (``pms.Preisach.gaussian``),
-    N = 50 cells over [u_min, u_max], scaled so the major loop of Γ runs from ``offset`` to
+    A Gaussian ridge along the diagonal of the Preisach plane (``pms.Preisach.gaussian``:
+    density ∝ exp(−(α−β)²/2w²)·exp(−((α+β)/2 − c)²/2s²), w = 13.2 % of the input range, c its
+    middle, s the whole range), N = 50 cells over [u_min, u_max], scaled so the major loop of Γ runs from ``offset`` to
     ``offset + output_span`` (µm for the paper's model): the ascending branch starts at u_min,
     reaches the top at u_max; the maximum vertical gap between the branches is 10-15 % of the
     span (see tests/test_plant.py). For the paper's plant the span 80 µm is *Γ's* span, i.e.
@@ -54,7 +57,12 @@ def default_hysteresis(
     from pms.hysteresis import Preisach
 
     return Preisach.gaussian(
-        DEFAULT_GRID, u_min, u_max, output_span=output_span, width=_DEFAULT_WIDTH, offset=offset
+        DEFAULT_GRID,
+        u_min,
+        u_max,
+        output_span=output_span,
+        width=_DEFAULT_WIDTH_FRACTION * (u_max - u_min),
+        offset=offset,
     )
 
 
