@@ -174,7 +174,8 @@ def _ss_zeros(A, B, C, D, *, relative_degree_one: bool = False) -> np.ndarray:
     M = np.zeros_like(L)
     M[:n, :n] = np.eye(n)
     alpha, beta = scipy.linalg.eig(L, M, right=False, homogeneous_eigvals=True)
-    mag = np.abs(alpha) / np.maximum(np.abs(beta), 1e-300)
+    with np.errstate(over="ignore", divide="ignore"):  # infinite eigenvalues have beta ~ 0
+        mag = np.abs(alpha) / np.abs(beta)
     if relative_degree_one and D[0, 0] == 0 and (C @ B)[0, 0] != 0:
         keep = np.argsort(mag)[: n - 1]
     else:
