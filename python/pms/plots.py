@@ -98,7 +98,19 @@ def _step(sys, fs, n):
 
 
 def _exact_step(sys, times):
+    """Exact unit-step response at arbitrary times: G(0) + Σ r_i/p_i e^{p_i t} by residues
+    when the poles are distinct, else C ∫_0^t e^{Aτ} dτ B + D from the matrix exponential."""
     z, p, k = _siso_zpk(sys)
+    times = np.asarray(times, float)
+    gaps = np.abs(p[:, None] - p[None, :])
+    np.fill_diagonal(gaps, np.inf)
+    if len(p) > 1 and np.all(np.abs(p) > 0) and gaps.min() > 1e-6 * np.abs(p).max():
+        r = np.array(
+            [k * np.prod(pi - z) / np.prod(pi - np.delete(p, i)) for i, pi in enumerate(p)]
+        )
+        dc = k * np.prod(-z) / np.prod(-p)
+        y = dc + np.exp(np.outer(times, p)) @ (r / p)
+        return y.real
     A, B, C, D = cascade_realization(z, p, k)
     return np.array([(C @ _phi1_times_t(A, t) @ B + D)[0, 0] for t in times])
 
@@ -108,7 +120,7 @@ def step_responses(path, model=None, *, fs_fast=200e3, fast_ms=12.0, creep_s=600
 
     Left: the fast parts on a millisecond axis (electrical G_e, vibration G_v/k_ev, their
     coupling G_ev/k_ev). Right: the slow creep on a logarithmic time axis from 1 ms to
-    ``creep_s`` s (exact, from the matrix exponential): G_c alone and the whole G, which rises in about a millisecond and then
+    ``creep_s`` s (exact, by residues): G_c alone and the whole G, which rises in about a millisecond and then
     keeps creeping by Π z/p − 1 over minutes.
     """
     model = _model(model)
@@ -125,7 +137,7 @@ def step_responses(path, model=None, *, fs_fast=200e3, fast_ms=12.0, creep_s=600
     ax[0, 0].set_xlabel("time (ms)")
     ax[0, 0].set_ylabel("step response (normalised)")
     ax[0, 0].set_title("Fast dynamics")
-    # slow axis: the exact step response y(t) = C ∫_0^t e^{Aτ} dτ B + D at log-spaced times
+    # slow axis: the exact continuous step response at log-spaced times
     ts = np.geomspace(1e-4, creep_s, 600)
     yc = _exact_step(model.G_c(), ts)
     yg = _exact_step(model.G() * (1 / k), ts)
