@@ -11,7 +11,7 @@ import importlib
 import sys
 
 # (command, module that provides add_parser/run)
-_COMMANDS: tuple[tuple[str, str], ...] = ()
+_COMMANDS: tuple[tuple[str, str], ...] = (("figures", "pms.plots"),)
 
 
 def build_parser() -> argparse.ArgumentParser:
