@@ -14,38 +14,9 @@ from pms.synthesis.piezo import (
 )
 
 
-class _PaperModelStandIn:
-    """The paper's linear dynamics (eqs. 23–24) and a Preisach stand-in with a 13 % wide major
-    loop spanning 0–80 µm over the amplifier range [−20, 120] V; used until ``pms.PMSModel``
-    lands (the design only reads G(), G_ev(), hysteresis, u_min, u_max)."""
-
-    u_min, u_max = -20.0, 120.0
-
-    def __init__(self):
-        self.hysteresis = pms.Preisach.gaussian(40, -20.0, 120.0, output_span=80.0, width=20.0)
-
-    def G_ev(self):
-        return (control.tf([1], [0.000474, 1]) * control.tf([8.111e6], [1, 3786, 8.111e6])
-                * control.tf([2.478e7], [1, 809.1, 2.478e7]))
-
-    def G_c(self):
-        z = np.array([0.0146, 0.172, 0.241, 1.07, 18.29])
-        p = np.array([0.0142, 0.169, 0.2402, 1.053, 17.57])
-        return control.tf(np.poly(-z), np.poly(-p))
-
-    def G(self):
-        return self.G_c() * self.G_ev()
-
-
-def _model():
-    if hasattr(pms, "PMSModel"):
-        return pms.PMSModel.paper()
-    return _PaperModelStandIn()
-
-
 @pytest.fixture(scope="module")
 def model():
-    return _model()
+    return pms.PMSModel.paper()
 
 
 @pytest.fixture(scope="module")

@@ -401,13 +401,14 @@ def _weighted_fit(K_start, K_full, G, k_h, omega):
 
 
 def _best_reduction(P, K_full, order, omega, G, k_h, fast_hz):
-    """Candidates: balanced truncation with and without fast-mode stripping, and their
+    """Candidates: balanced truncation (DC-matched or plain) with and without fast-mode
+    stripping, and their
     |T|-weighted refits; the one with the smallest robust-performance µ on ``omega`` among those
     giving a stable loop wins (µ = inf if none does)."""
     cands = []
-    for fh in (fast_hz, None):
+    for fh, keep_dc in ((fast_hz, True), (None, True), (fast_hz, False), (None, False)):
         try:
-            Kr = reduce(K_full, order, keep_dc=True, fast_hz=fh)
+            Kr = reduce(K_full, order, keep_dc=keep_dc, fast_hz=fh)
         except ValueError:
             continue
         cands.append(Kr)
