@@ -4,11 +4,12 @@ Units everywhere: displacement in µm, voltage in V, time in s; frequencies in H
 user-facing API and rad/s inside transfer functions.
 """
 
-from pms import _core
+from pms import _core, synthesis
 from pms._core import CompositeController, Plant, SosFilter, StateSpaceFilter, closed_loop
 from pms.discretize import discretize, feedforward_filters, group_delay_samples
 from pms.hysteresis import Preisach, PreisachInverse
 from pms.plant import PMSModel
+from pms.synthesis import design_feedback, to_discrete
 
 __version__ = _core.__version__
 
@@ -22,7 +23,10 @@ __all__ = [
     "StateSpaceFilter",
     "__version__",
     "closed_loop",
+    "design_feedback",
     "discretize",
     "feedforward_filters",
     "group_delay_samples",
+    "synthesis",
+    "to_discrete",
 ]

@@ -221,7 +221,7 @@ def paper_w1():
 
 
 def paper_w2():
-    """w2 = 0.1 (s + 1000π)/(s + 10000π): µm/V... on the control; |K S| ≤ 1/|w2| (V/µm)."""
+    """w2 = 0.1 (s + 1000π)/(s + 10000π) on the control (1/V): |K S| ≤ 1/|w2| V/µm."""
     return control.tf([0.1, 0.1 * 1000 * np.pi], [1.0, 10000 * np.pi])
 
 
@@ -429,7 +429,8 @@ def _best_reduction(P, K_full, order, omega, G, k_h, fast_hz):
 
 
 def paper_eq27_controller() -> control.TransferFunction:
-    """The paper's printed 4th-order... (eq. 27: 3 zeros, 3 poles) K_FB, as printed."""
+    """The paper's printed K_FB, eq. (27), as printed (the text calls it order 4; it has three
+    poles and three zeros): 1903075 (s+31360)(s+566.9)(s+0.313)/((s+19830)(s+2951)(s+923.7))."""
     num = 1903075 * np.poly([-31360.0, -566.9, -0.313])
     den = np.poly([-19830.0, -2951.0, -923.7])
     return control.tf(num, den)
