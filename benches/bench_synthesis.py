@@ -17,9 +17,10 @@ import time
 for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
+import control
 import numpy as np
 from pms import PMSModel
-from pms.synthesis import design_feedback, mu_upper_bound
+from pms.synthesis import design_feedback, freqresp, mu_upper_bound
 from slycot import ab13md
 
 
@@ -52,10 +53,10 @@ def main() -> None:
     print(f"  order ≤ 6: K {d6.K.nstates} states µ = {d6.mu_peak:.3f}, "
           f"|S(j2π·20)| = {d6.margins['S_20hz']:.3f} ({t6:.1f} s)")
 
-    rng = np.random.default_rng(0)
+    # µ on a frequency grid of a random stable 4 × 4 system (smooth in ω, as in D-K)
+    np.random.seed(0)
+    M = freqresp(control.rss(8, 4, 4), np.logspace(-2, 2, 200))
     for blocks in ([(1, 1), (3, 3)], [(1, 1), (2, 2), (1, 1)]):
-        n = sum(r for r, _ in blocks)
-        M = rng.normal(size=(200, n, n)) + 1j * rng.normal(size=(200, n, n))
         t_ours, (mu, _) = timed(lambda M=M, blocks=blocks: mu_upper_bound(M, blocks))
         nb = np.array([r for r, _ in blocks])
         it = np.full(len(blocks), 2)

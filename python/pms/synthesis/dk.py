@@ -54,15 +54,21 @@ def freqresp(sys, omega) -> np.ndarray:
 
 
 def closed_loop_mu(P, K, blocks, omega, *, nmeas: int | None = None,
-                   ncon: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   ncon: int | None = None, check_stability: bool = True
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """µ upper bound of F_l(P, K) over ``omega`` (rad/s): returns (mu, D-scales).
 
-    ``nmeas``/``ncon`` default to K's input/output counts.
+    ``nmeas``/``ncon`` default to K's input/output counts. µ on the jω axis only certifies a
+    stable loop, so an unstable F_l(P, K) is a ValueError unless ``check_stability=False``.
     """
     K = as_statespace(K, "K")
     nmeas = K.ninputs if nmeas is None else nmeas
     ncon = K.noutputs if ncon is None else ncon
     CL = lft_lower(P, K, nmeas, ncon)
+    if check_stability and CL.nstates:
+        worst = float(np.max(np.linalg.eigvals(np.asarray(CL.A)).real))
+        if worst >= 0:
+            raise ValueError(f"the closed loop F_l(P, K) is unstable (a pole at Re s = {worst:g})")
     return mu_upper_bound(freqresp(CL, omega), blocks)
 
 
@@ -302,7 +308,7 @@ def dk_iteration(P, *, nmeas: int, ncon: int, blocks, omega, max_iter: int = 10,
         t0 = time.perf_counter()
         res = hinf(Pd, nmeas, ncon, gamma_rel=gamma_rel)
         K = res.K if post is None else as_statespace(post(res.K), "post(K)")
-        mu, d = closed_loop_mu(P, K, blocks, w, nmeas=nmeas, ncon=ncon)
+        mu, d = closed_loop_mu(P, K, blocks, w, nmeas=nmeas, ncon=ncon, check_stability=False)
         peak = float(mu.max())
         cl = lft_lower(P, K, nmeas, ncon)
         if cl.nstates and np.max(np.linalg.eigvals(np.asarray(cl.A)).real) >= 0:

@@ -107,7 +107,11 @@ def mu_upper_bound(M, blocks) -> tuple[np.ndarray, np.ndarray]:
     if nb == 2:
         x = _golden_two_blocks(M, row_blk, col_blk)
     else:
-        x = np.array([_minimise_general(M[k], row_blk, col_blk, nb) for k in range(nw)])
+        # neighbouring frequencies have nearby optimal scales: warm-start from the previous one
+        x = np.zeros((nw, nb))
+        prev = None
+        for k in range(nw):
+            x[k] = prev = _minimise_general(M[k], row_blk, col_blk, nb, prev)
     x = np.clip(x - x[:, -1:], -_XMAX, _XMAX)
     mu = np.linalg.norm(_scaled(M, x, row_blk, col_blk), ord=2, axis=(1, 2))
     return mu, np.exp(x)
@@ -135,8 +139,12 @@ def _frobenius_start(M, row_blk, col_blk, nb):
     return np.clip(x - x[-1], -_XMAX, _XMAX)
 
 
-def _minimise_general(Mk, row_blk, col_blk, nb):
-    """Minimise log σ̄(D_l M D_r⁻¹) over x[:-1] (x[-1] = 0) for one frequency."""
+def _minimise_general(Mk, row_blk, col_blk, nb, warm=None):
+    """Minimise log σ̄(D_l M D_r⁻¹) over x[:-1] (x[-1] = 0) for one frequency.
+
+    Starts from the Frobenius minimiser, or from ``warm`` (a neighbouring frequency's optimum)
+    when that is better; the warm start skips the coarsest smoothing stage.
+    """
     if not np.any(Mk):
         return np.zeros(nb)
     scale = np.linalg.norm(Mk, 2)
@@ -167,7 +175,14 @@ def _minimise_general(Mk, row_blk, col_blk, nb):
 
     x = _frobenius_start(Mk, row_blk, col_blk, nb)[:-1]
     best_x, best_f = x, schatten(x, None)[0]
-    for t in (8.0, 32.0, 128.0, None):
+    stages = (8.0, 32.0, 128.0, None)
+    if warm is not None:
+        xw = np.asarray(warm[:-1]) - warm[-1]
+        fw = schatten(xw, None)[0]
+        if fw < best_f:
+            x, best_x, best_f = xw, xw, fw
+            stages = (128.0, None)
+    for t in stages:
         res = minimize(schatten, x, args=(t,), jac=True, method="BFGS",
                        options={"maxiter": 200, "gtol": 1e-8})
         x = np.clip(res.x, -_XMAX, _XMAX)

@@ -331,7 +331,7 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
             designs.append((res.K, res.gamma, res.history, res.mu_peak))
     else:
         r = hinf(P, 1, 1)
-        mu_full = float(closed_loop_mu(P, r.K, PIEZO_BLOCKS, omega)[0].max())
+        mu_full = float(closed_loop_mu(P, r.K, PIEZO_BLOCKS, omega, check_stability=False)[0].max())
         designs.append((r.K, r.gamma, [{"iteration": 1, "gamma": r.gamma, "mu_peak": mu_full,
                                          "order": r.K.nstates, "seconds": float("nan")}],
                         mu_full))
