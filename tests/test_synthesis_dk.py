@@ -157,3 +157,15 @@ def test_dk_bad_input():
     with pytest.raises(ValueError, match="discrete"):
         dk_iteration(control.ss(P.A, P.B, P.C, P.D, 1.0), nmeas=2, ncon=2, blocks=BLOCKS,
                      omega=OMEGA, progress=False)
+
+
+def test_dk_single_block_is_hinf_and_prints_progress(capsys):
+    """One full block: µ = σ̄, so D-K cannot beat H∞; it stops on the stall and says so."""
+    P = control.ss([[-1.0]], [[0.0, 1.0]], [[-1.0], [0.0], [-1.0]],
+                   [[1.0, 0.0], [0.0, 0.1], [1.0, 0.0]])
+    res = dk_iteration(P, nmeas=1, ncon=1, blocks=[(1, 2)], omega=np.logspace(-2, 3, 40),
+                       max_iter=5, progress=True)
+    out = capsys.readouterr().out
+    assert out.count("D-K") == len(res.history) >= 2
+    assert len(res.history) < 5  # stopped on the stall, not on max_iter
+    assert res.mu_peak == pytest.approx(hinf(P, 1, 1, gamma_rel=1.002).gamma, rel=0.01)
