@@ -97,6 +97,11 @@ def test_hinf_bad_input():
         hinf(Pn, 1, 1)
     with pytest.raises(ValueError, match="StateSpace"):
         hinf("plant", 1, 1)
+    # an unstable mode that u cannot reach: infeasible for every γ, a clear error, no hang
+    Pu = control.ss([[1.0]], [[1.0, 0.0]], [[1.0], [0.0], [2.0]],
+                    [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    with pytest.raises(ValueError, match="no stabilising"):
+        hinf(Pu, 1, 1)
 
 
 def test_distillation_dk_matches_published(distillation_dk):
