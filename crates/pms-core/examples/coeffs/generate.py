@@ -15,9 +15,8 @@ from pathlib import Path
 
 import control
 import numpy as np
-import scipy.signal as sig
-
 import pms
+import scipy.signal as sig
 from pms.export import write_coefficients
 
 HERE = Path(__file__).resolve().parent
