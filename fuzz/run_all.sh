@@ -2,7 +2,7 @@
 # Run every fuzz target for SECONDS (default 60) each and print executions per target.
 #   bash fuzz/run_all.sh [SECONDS]
 # Needs cargo-fuzz (`cargo install cargo-fuzz`); RUSTC_BOOTSTRAP lets it use -Z flags on stable.
-set -euo pipefail
+set -uo pipefail
 cd "$(dirname "$0")"
 secs=${1:-60}
 export RUSTC_BOOTSTRAP=1

@@ -1,6 +1,6 @@
 //! Biquad cascades from arbitrary rows: construction never panics (bad rows are errors); an
 //! accepted cascade steps without panicking, `peek` equals `process`, and a clearly stable one
-//! (pole radius ≤ 0.999) fed bounded finite input gives finite output.
+//! (pole radius ≤ 0.999, coefficients ≤ 1e6) fed bounded finite input gives finite output.
 #![no_main]
 mod common;
 use common::Bytes;
@@ -31,7 +31,9 @@ fuzz_target!(|data: &[u8]| {
         rows.push(r);
     }
     let Ok(mut f) = Sos::new(&rows) else { return };
-    let stable = f.coeffs.pole_radius() <= 0.999;
+    // clearly stable, with gains small enough that 1e3 · gain cannot overflow
+    let modest = rows.iter().flatten().all(|v| v.abs() <= 1e6);
+    let stable = modest && f.coeffs.pole_radius() <= 0.999;
     let mut g = f;
     while !b.is_empty() {
         let Some(x) = b.signal(-1e3, 1e3) else { break };
@@ -50,8 +52,9 @@ fuzz_target!(|data: &[u8]| {
         {
             assert!(y.is_finite(), "stable cascade gave {y}");
         }
-        if !x.is_finite() {
-            // a non-finite sample poisons a linear filter; the loop layer guards against it
+        if !(x.is_finite() && x.abs() <= 1e3) {
+            // a non-finite sample poisons a linear filter (the loop layer guards against it);
+            // a huge one voids the bound below: start again from rest
             f.reset();
             g.reset();
         }

@@ -45,7 +45,8 @@ fuzz_target!(|data: &[u8]| {
             let xmax = s.state.x(n).iter().fold(0.0f64, |m, v| m.max(v.abs()));
             assert!(xmax <= 1e5 * bmax * (1.0 + 1e-9), "state grew to {xmax}");
         }
-        if !x.is_finite() {
+        if !(x.is_finite() && x.abs() <= 1e3) {
+            // a huge or non-finite input voids the bound: start again from rest
             s.reset();
             t.reset();
         }

@@ -56,6 +56,8 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 // ------------------------------------------------------------------ building blocks
+// This example needs a controller with Γ̂ and a plant in the exported file (checked at compile time).
+const _: () = assert!(coeffs::HYST_PRESENT && coeffs::PLANT_PRESENT);
 const CAP: usize = 2 * coeffs::HYST_N + 4; // default staircase capacity: exact in step mode
 const PCAP: usize = 2 * coeffs::PLANT_HYST_N + 4;
 const M: usize = (coeffs::HYST_N + 1) * (coeffs::HYST_N + 1);
@@ -110,7 +112,6 @@ pub struct Summary {
 
 /// Build controller and plant from the exported constants and run `N_STEPS` samples.
 pub fn run() -> Summary {
-    assert!(coeffs::HYST_PRESENT && coeffs::PLANT_PRESENT);
     // Controller: Γ̂⁻¹ over a stack-held Everett table and staircase.
     let mut cum = [0.0; M];
     fill_cumulative(&coeffs::HYST_WEIGHTS, coeffs::HYST_N, &mut cum).expect("valid weights");

@@ -6,8 +6,11 @@
 //! `dlsim` convention (`y[k]` is produced from `x[k]` and the state before it, then the state
 //! advances) and implement [`Lookahead`] so that a closed loop or an anti-windup scheme can look
 //! at the output before committing to a state update.
+pub mod float;
 pub mod sos;
 pub mod statespace;
+
+pub use float::Float;
 
 pub use sos::{Biquad, Sos, SosCoeffs, SosState, MAX_SECTIONS};
 pub use statespace::{StateSpace, StateSpaceCoeffs, StateSpaceState, MAX_ORDER};

@@ -16,7 +16,11 @@
 //! ε ≈ 6e-8 useless: there use a delta-operator form or keep the creep sections in f64.
 //! (DF1's advantage, glitch-free coefficient changes at run time, is not needed here: the
 //! coefficients are fixed once designed.)
-use super::{Lookahead, LtiError, POLE_TOLERANCE};
+//!
+//! Generic over the float type ([`Float`]: f64 by default, f32 for firmware); coefficients come in
+//! as f64 and an f32 cascade checks stability after rounding them (see [`super::float`] for what
+//! that means for the creep sections).
+use super::{Float, Lookahead, LtiError, POLE_TOLERANCE};
 use crate::Process;
 
 /// Most sections a cascade may have (order 32, the same as [`super::MAX_ORDER`]).
@@ -24,11 +28,49 @@ pub const MAX_SECTIONS: usize = 16;
 
 /// One normalised section: y = (b0 + b1 z⁻¹ + b2 z⁻²) / (1 + a1 z⁻¹ + a2 z⁻²) x.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct Biquad {
+pub struct Biquad<T = f64> {
     /// Numerator b0, b1, b2 (after division by a0).
-    pub b: [f64; 3],
+    pub b: [T; 3],
     /// Denominator a1, a2 (after division by a0; a0 = 1 implied).
-    pub a: [f64; 2],
+    pub a: [T; 2],
+}
+
+impl<T: Float> Biquad<T> {
+    /// Normalise a scipy row `[b0 b1 b2 a0 a1 a2]` in f64, then round to `T`.
+    pub fn from_row_in(row: &[f64; 6]) -> Result<Self, LtiError> {
+        let s = Biquad::<f64>::from_row(row)?;
+        let r = Biquad {
+            b: s.b.map(T::from_f64),
+            a: s.a.map(T::from_f64),
+        };
+        // f32 overflows where f64 did not
+        if r.widen()
+            .b
+            .iter()
+            .chain(r.widen().a.iter())
+            .any(|v| !v.is_finite())
+        {
+            return Err(LtiError::NonFinite);
+        }
+        Ok(r)
+    }
+
+    /// The same section in f64 (exact).
+    pub fn widen(&self) -> Biquad<f64> {
+        Biquad {
+            b: self.b.map(T::to_f64),
+            a: self.a.map(T::to_f64),
+        }
+    }
+
+    /// One DF2T step with an explicit state; returns y and the next state.
+    #[inline(always)]
+    fn step(&self, s: [T; 2], x: T) -> (T, [T; 2]) {
+        let y = self.b[0] * x + s[0];
+        let s0 = self.b[1] * x - self.a[0] * y + s[1];
+        let s1 = self.b[2] * x - self.a[1] * y;
+        (y, [s0, s1])
+    }
 }
 
 impl Biquad {
@@ -78,37 +120,36 @@ impl Biquad {
         let r2 = a2 / r1;
         libm::fabs(r1).max(libm::fabs(r2))
     }
-
-    /// One DF2T step with an explicit state; returns y and the next state.
-    #[inline(always)]
-    fn step(&self, s: [f64; 2], x: f64) -> (f64, [f64; 2]) {
-        let y = self.b[0] * x + s[0];
-        let s0 = self.b[1] * x - self.a[0] * y + s[1];
-        let s1 = self.b[2] * x - self.a[1] * y;
-        (y, [s0, s1])
-    }
 }
 
 /// The coefficients of a cascade of up to [`MAX_SECTIONS`] sections (fixed storage, `Copy`).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SosCoeffs {
+pub struct SosCoeffs<T = f64> {
     n: usize,
-    sections: [Biquad; MAX_SECTIONS],
+    sections: [Biquad<T>; MAX_SECTIONS],
 }
 
 impl SosCoeffs {
     /// Build from scipy rows; checks finiteness, a0 ≠ 0, count and stability
     /// (every pole |p| ≤ 1 + [`POLE_TOLERANCE`]; poles on the unit circle are allowed).
     pub fn new(rows: &[[f64; 6]]) -> Result<Self, LtiError> {
+        Self::new_in(rows)
+    }
+}
+
+impl<T: Float> SosCoeffs<T> {
+    /// [`SosCoeffs::new`] in the float type `T` (`SosCoeffs::<f32>::new_in(&rows)`): the rows
+    /// are normalised in f64, rounded to `T`, and the *rounded* poles are checked.
+    pub fn new_in(rows: &[[f64; 6]]) -> Result<Self, LtiError> {
         if rows.is_empty() {
             return Err(LtiError::Empty);
         }
         if rows.len() > MAX_SECTIONS {
             return Err(LtiError::TooLarge);
         }
-        let mut sections = [Biquad::default(); MAX_SECTIONS];
+        let mut sections = [Biquad::<T>::default(); MAX_SECTIONS];
         for (dst, row) in sections.iter_mut().zip(rows) {
-            *dst = Biquad::from_row(row)?;
+            *dst = Biquad::from_row_in(row)?;
         }
         let c = SosCoeffs {
             n: rows.len(),
@@ -121,7 +162,7 @@ impl SosCoeffs {
     }
 
     /// The sections in use.
-    pub fn sections(&self) -> &[Biquad] {
+    pub fn sections(&self) -> &[Biquad<T>] {
         &self.sections[..self.n]
     }
 
@@ -130,44 +171,54 @@ impl SosCoeffs {
         self.n
     }
 
-    /// Largest pole modulus over all sections.
+    /// Largest pole modulus over all sections (of the coefficients as stored).
     pub fn pole_radius(&self) -> f64 {
         self.sections()
             .iter()
-            .map(Biquad::pole_radius)
+            .map(|s| s.widen().pole_radius())
             .fold(0.0, f64::max)
     }
 
     /// Direct feedthrough: the product of the b0.
     pub fn feedthrough(&self) -> f64 {
-        self.sections().iter().map(|s| s.b[0]).product()
+        self.sections().iter().map(|s| s.b[0].to_f64()).product()
+    }
+
+    /// The output for `x` from `state`, without changing it.
+    #[inline]
+    pub fn peek(&self, state: &SosState<T>, x: T) -> T {
+        let mut v = x;
+        for (sec, s) in self.sections().iter().zip(state.s.iter()) {
+            v = sec.b[0] * v + s[0];
+        }
+        v
     }
 }
 
 /// The state of a cascade: two DF2T registers per section.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SosState {
-    s: [[f64; 2]; MAX_SECTIONS],
+pub struct SosState<T = f64> {
+    s: [[T; 2]; MAX_SECTIONS],
 }
 
-impl Default for SosState {
+impl<T: Float> Default for SosState<T> {
     fn default() -> Self {
         SosState {
-            s: [[0.0; 2]; MAX_SECTIONS],
+            s: [[T::ZERO; 2]; MAX_SECTIONS],
         }
     }
 }
 
-impl SosState {
+impl<T: Float> SosState<T> {
     /// The registers of the first `n` sections.
-    pub fn registers(&self, n: usize) -> &[[f64; 2]] {
+    pub fn registers(&self, n: usize) -> &[[T; 2]] {
         &self.s[..n]
     }
 }
 
-impl crate::process::SplitProcess<SosState> for SosCoeffs {
+impl<T: Float> crate::process::SplitProcess<SosState<T>, T> for SosCoeffs<T> {
     #[inline]
-    fn process(&self, state: &mut SosState, x: f64) -> f64 {
+    fn process(&self, state: &mut SosState<T>, x: T) -> T {
         let mut v = x;
         for (sec, s) in self.sections().iter().zip(state.s.iter_mut()) {
             let (y, next) = sec.step(*s, v);
@@ -178,32 +229,28 @@ impl crate::process::SplitProcess<SosState> for SosCoeffs {
     }
 }
 
-impl SosCoeffs {
-    /// The output for `x` from `state`, without changing it.
-    #[inline]
-    pub fn peek(&self, state: &SosState, x: f64) -> f64 {
-        let mut v = x;
-        for (sec, s) in self.sections().iter().zip(state.s.iter()) {
-            v = sec.b[0] * v + s[0];
-        }
-        v
-    }
-}
-
 /// A cascade with its own state (coefficients + state).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Sos {
+pub struct Sos<T = f64> {
     /// The coefficients.
-    pub coeffs: SosCoeffs,
+    pub coeffs: SosCoeffs<T>,
     /// The state.
-    pub state: SosState,
+    pub state: SosState<T>,
 }
 
 impl Sos {
     /// A cascade at rest; see [`SosCoeffs::new`].
     pub fn new(rows: &[[f64; 6]]) -> Result<Self, LtiError> {
+        Self::new_in(rows)
+    }
+}
+
+impl<T: Float> Sos<T> {
+    /// A cascade at rest in the float type `T` (`Sos::<f32>::new_in(&rows)`); see
+    /// [`SosCoeffs::new_in`].
+    pub fn new_in(rows: &[[f64; 6]]) -> Result<Self, LtiError> {
         Ok(Sos {
-            coeffs: SosCoeffs::new(rows)?,
+            coeffs: SosCoeffs::new_in(rows)?,
             state: SosState::default(),
         })
     }
@@ -214,9 +261,9 @@ impl Sos {
     }
 }
 
-impl Process<f64> for Sos {
+impl<T: Float> Process<T> for Sos<T> {
     #[inline]
-    fn process(&mut self, x: f64) -> f64 {
+    fn process(&mut self, x: T) -> T {
         crate::process::SplitProcess::process(&self.coeffs, &mut self.state, x)
     }
 }
@@ -290,6 +337,45 @@ mod tests {
         // normalisation by a0
         let c = SosCoeffs::new(&[[2.0, 4.0, 6.0, 2.0, -1.0, 0.5]]).unwrap();
         assert_eq!(c.sections()[0].row(), [1.0, 2.0, 3.0, 1.0, -0.5, 0.25]);
+    }
+
+    #[test]
+    fn f32_cascade_rounds_and_rechecks_poles() {
+        // a 300 Hz low-pass at 20 kHz: f32 tracks f64 to f32 precision
+        let rows = [[
+            0.0020805671354922925,
+            0.004161134270984585,
+            0.0020805671354922925,
+            1.0,
+            -1.866892279711715,
+            0.875214548253684,
+        ]];
+        let mut d = Sos::new(&rows).unwrap();
+        let mut f = Sos::<f32>::new_in(&rows).unwrap();
+        for k in 0..2000 {
+            let x = libm::sin(k as f64 * 0.01);
+            let (yd, yf) = (d.process(x), f.process(x as f32));
+            assert!((yd - yf as f64).abs() < 1e-5, "{yd} vs {yf}");
+        }
+        // a creep pole 1 − 7e-7 and its zero 1 − 7.2e-7 both round to 1 − 12·2⁻²⁴ in f32: they
+        // cancel and the section's 2.9 % of creep is gone — why f32 firmware keeps creep
+        // sections in f64 (or in delta form)
+        let (p, z) = (1.0 - 7e-7, 1.0 - 7.2e-7);
+        let creep = [[1.0, -z, 0.0, 1.0, -p, 0.0]];
+        let dc = |s: &Biquad<f64>| (s.b[0] + s.b[1]) / (1.0 + s.a[0]);
+        let c64 = SosCoeffs::new(&creep).unwrap();
+        let c32 = SosCoeffs::<f32>::new_in(&creep).unwrap();
+        let (g64, g32) = (dc(&c64.sections()[0]), dc(&c32.sections()[0].widen()));
+        assert!((g64 - (1.0 - z) / (1.0 - p)).abs() < 1e-6);
+        assert_eq!(g32, 1.0, "f32 DC gain {g32} vs {g64}");
+        assert!(g64 > 1.028);
+        // rounding a pole just inside the circle onto / beyond it is caught after rounding
+        let edge = [[1.0, 0.0, 0.0, 1.0, -(1.0 - 1e-12), 0.0]];
+        assert!(SosCoeffs::<f32>::new_in(&edge).unwrap().pole_radius() == 1.0);
+        assert_eq!(
+            SosCoeffs::<f32>::new_in(&[[1.0, 0.0, 0.0, 1.0, 0.0, 1e39]]),
+            Err(LtiError::NonFinite)
+        );
     }
 
     #[test]

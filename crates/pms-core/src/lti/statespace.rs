@@ -12,7 +12,10 @@
 //!
 //! Stability is not checked here (an eigenvalue solver needs more than no_std offers robustly);
 //! the Python binding checks the poles with LAPACK before building one.
-use super::{Lookahead, LtiError};
+//!
+//! Generic over the float type ([`Float`]: f64 by default, f32 for firmware): matrices come in as
+//! f64 and are rounded once; the caller checks stability of the rounded A (see [`super::float`]).
+use super::{Float, Lookahead, LtiError};
 use crate::Process;
 
 /// Highest order a state-space stepper may have.
@@ -20,17 +23,24 @@ pub const MAX_ORDER: usize = 32;
 
 /// A, B, C, D of an order-n SISO system (the leading n entries are used; the rest are zero).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StateSpaceCoeffs {
+pub struct StateSpaceCoeffs<T = f64> {
     n: usize,
-    a: [[f64; MAX_ORDER]; MAX_ORDER],
-    b: [f64; MAX_ORDER],
-    c: [f64; MAX_ORDER],
-    d: f64,
+    a: [[T; MAX_ORDER]; MAX_ORDER],
+    b: [T; MAX_ORDER],
+    c: [T; MAX_ORDER],
+    d: T,
 }
 
 impl StateSpaceCoeffs {
     /// Build from A (row-major, n·n entries), B (n), C (n) and D. n = 0 is a pure gain D.
     pub fn new(a: &[f64], b: &[f64], c: &[f64], d: f64) -> Result<Self, LtiError> {
+        Self::new_in(a, b, c, d)
+    }
+}
+
+impl<T: Float> StateSpaceCoeffs<T> {
+    /// [`StateSpaceCoeffs::new`] in the float type `T` (f64 input, rounded once).
+    pub fn new_in(a: &[f64], b: &[f64], c: &[f64], d: f64) -> Result<Self, LtiError> {
         let n = b.len();
         if n > MAX_ORDER {
             return Err(LtiError::TooLarge);
@@ -43,16 +53,26 @@ impl StateSpaceCoeffs {
         }
         let mut s = StateSpaceCoeffs {
             n,
-            a: [[0.0; MAX_ORDER]; MAX_ORDER],
-            b: [0.0; MAX_ORDER],
-            c: [0.0; MAX_ORDER],
-            d,
+            a: [[T::ZERO; MAX_ORDER]; MAX_ORDER],
+            b: [T::ZERO; MAX_ORDER],
+            c: [T::ZERO; MAX_ORDER],
+            d: T::from_f64(d),
+        };
+        let put = |dst: &mut [T], src: &[f64]| {
+            for (o, v) in dst.iter_mut().zip(src) {
+                *o = T::from_f64(*v);
+            }
         };
         for i in 0..n {
-            s.a[i][..n].copy_from_slice(&a[i * n..(i + 1) * n]);
+            put(&mut s.a[i][..n], &a[i * n..(i + 1) * n]);
         }
-        s.b[..n].copy_from_slice(b);
-        s.c[..n].copy_from_slice(c);
+        put(&mut s.b[..n], b);
+        put(&mut s.c[..n], c);
+        // f32 overflows where f64 did not
+        let wide = |v: &T| v.to_f64().is_finite();
+        if !(wide(&s.d) && s.a.iter().flatten().chain(&s.b).chain(&s.c).all(wide)) {
+            return Err(LtiError::NonFinite);
+        }
         Ok(s)
     }
 
@@ -61,51 +81,51 @@ impl StateSpaceCoeffs {
         self.n
     }
     /// Row i of A (length n).
-    pub fn a_row(&self, i: usize) -> &[f64] {
+    pub fn a_row(&self, i: usize) -> &[T] {
         &self.a[i][..self.n]
     }
     /// B (length n).
-    pub fn b(&self) -> &[f64] {
+    pub fn b(&self) -> &[T] {
         &self.b[..self.n]
     }
     /// C (length n).
-    pub fn c(&self) -> &[f64] {
+    pub fn c(&self) -> &[T] {
         &self.c[..self.n]
     }
     /// D.
-    pub fn d(&self) -> f64 {
+    pub fn d(&self) -> T {
         self.d
     }
 
     /// C x (the output when D = 0, or the part that does not depend on u).
     #[inline]
-    pub fn output_peek(&self, state: &StateSpaceState) -> f64 {
+    pub fn output_peek(&self, state: &StateSpaceState<T>) -> T {
         let n = self.n;
         self.c[..n]
             .iter()
             .zip(&state.x[..n])
-            .map(|(c, x)| c * x)
+            .map(|(c, x)| *c * *x)
             .sum()
     }
 
     /// y = C x + D u without advancing.
     #[inline]
-    pub fn output(&self, state: &StateSpaceState, u: f64) -> f64 {
+    pub fn output(&self, state: &StateSpaceState<T>, u: T) -> T {
         self.output_peek(state) + self.d * u
     }
 
     /// x ← A x + B u.
     #[inline]
-    pub fn advance(&self, state: &mut StateSpaceState, u: f64) {
+    pub fn advance(&self, state: &mut StateSpaceState<T>, u: T) {
         let n = self.n;
-        let mut next = [0.0; MAX_ORDER];
+        let mut next = [T::ZERO; MAX_ORDER];
         for (i, nx) in next[..n].iter_mut().enumerate() {
             let row = &self.a[i][..n];
             *nx = row
                 .iter()
                 .zip(&state.x[..n])
-                .map(|(a, x)| a * x)
-                .sum::<f64>()
+                .map(|(a, x)| *a * *x)
+                .sum::<T>()
                 + self.b[i] * u;
         }
         state.x[..n].copy_from_slice(&next[..n]);
@@ -114,28 +134,28 @@ impl StateSpaceCoeffs {
 
 /// The state vector x (leading n entries used).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StateSpaceState {
-    x: [f64; MAX_ORDER],
+pub struct StateSpaceState<T = f64> {
+    x: [T; MAX_ORDER],
 }
 
-impl Default for StateSpaceState {
+impl<T: Float> Default for StateSpaceState<T> {
     fn default() -> Self {
         StateSpaceState {
-            x: [0.0; MAX_ORDER],
+            x: [T::ZERO; MAX_ORDER],
         }
     }
 }
 
-impl StateSpaceState {
+impl<T: Float> StateSpaceState<T> {
     /// The first n state entries.
-    pub fn x(&self, n: usize) -> &[f64] {
+    pub fn x(&self, n: usize) -> &[T] {
         &self.x[..n]
     }
 }
 
-impl crate::process::SplitProcess<StateSpaceState> for StateSpaceCoeffs {
+impl<T: Float> crate::process::SplitProcess<StateSpaceState<T>, T> for StateSpaceCoeffs<T> {
     #[inline]
-    fn process(&self, state: &mut StateSpaceState, u: f64) -> f64 {
+    fn process(&self, state: &mut StateSpaceState<T>, u: T) -> T {
         let y = self.output(state, u);
         self.advance(state, u);
         y
@@ -144,29 +164,36 @@ impl crate::process::SplitProcess<StateSpaceState> for StateSpaceCoeffs {
 
 /// A state-space system with its own state.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StateSpace {
+pub struct StateSpace<T = f64> {
     /// The coefficients.
-    pub coeffs: StateSpaceCoeffs,
+    pub coeffs: StateSpaceCoeffs<T>,
     /// The state.
-    pub state: StateSpaceState,
+    pub state: StateSpaceState<T>,
 }
 
 impl StateSpace {
     /// A system at rest; see [`StateSpaceCoeffs::new`].
     pub fn new(a: &[f64], b: &[f64], c: &[f64], d: f64) -> Result<Self, LtiError> {
+        Self::new_in(a, b, c, d)
+    }
+}
+
+impl<T: Float> StateSpace<T> {
+    /// A system at rest in the float type `T` (`StateSpace::<f32>::new_in(..)`).
+    pub fn new_in(a: &[f64], b: &[f64], c: &[f64], d: f64) -> Result<Self, LtiError> {
         Ok(StateSpace {
-            coeffs: StateSpaceCoeffs::new(a, b, c, d)?,
+            coeffs: StateSpaceCoeffs::new_in(a, b, c, d)?,
             state: StateSpaceState::default(),
         })
     }
     /// C x: the next output when D = 0 (closed loops read it before choosing u).
     #[inline]
-    pub fn output_peek(&self) -> f64 {
+    pub fn output_peek(&self) -> T {
         self.coeffs.output_peek(&self.state)
     }
     /// x ← A x + B u.
     #[inline]
-    pub fn advance(&mut self, u: f64) {
+    pub fn advance(&mut self, u: T) {
         self.coeffs.advance(&mut self.state, u)
     }
     /// Back to x = 0.
@@ -175,9 +202,9 @@ impl StateSpace {
     }
 }
 
-impl Process<f64> for StateSpace {
+impl<T: Float> Process<T> for StateSpace<T> {
     #[inline]
-    fn process(&mut self, u: f64) -> f64 {
+    fn process(&mut self, u: T) -> T {
         crate::process::SplitProcess::process(&self.coeffs, &mut self.state, u)
     }
 }
@@ -231,6 +258,22 @@ mod tests {
         // pure gain
         let mut g = StateSpace::new(&[], &[], &[], 2.5).unwrap();
         assert_eq!(g.process(2.0), 5.0);
+    }
+
+    #[test]
+    fn f32_stepper_tracks_f64() {
+        let (a, b, c) = ([0.9, 0.1, -0.2, 0.8], [0.5, 0.25], [1.0, -0.5]);
+        let mut d = StateSpace::new(&a, &b, &c, 0.1).unwrap();
+        let mut f = StateSpace::<f32>::new_in(&a, &b, &c, 0.1).unwrap();
+        for k in 0..500 {
+            let u = libm::cos(k as f64 * 0.07);
+            let (yd, yf) = (d.process(u), f.process(u as f32));
+            assert!((yd - yf as f64).abs() < 1e-5, "{yd} vs {yf}");
+        }
+        assert_eq!(
+            StateSpace::<f32>::new_in(&[1e39], &[1.0], &[1.0], 0.0),
+            Err(LtiError::NonFinite)
+        );
     }
 
     #[test]
