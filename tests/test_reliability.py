@@ -208,7 +208,7 @@ def test_soak_ten_million_steps_bounded_memory(model, filters):
     t = np.arange(chunk) / FS
     tracemalloc.start()
     rss_after_first = None
-    worst_e = 0.0
+    rms = []
     for k in range(n_chunks):
         # a 20 Hz square 20 ↔ 60 µm and a 600 Hz sine, alternating, with LVDT noise
         r = (
@@ -219,7 +219,7 @@ def test_soak_ten_million_steps_bounded_memory(model, filters):
         y, u, rf = pms.closed_loop(p, c, r, model.noise_rms * rng.standard_normal(chunk))
         assert np.all(np.isfinite(y)) and np.all(np.isfinite(u))
         assert u.min() >= model.u_min and u.max() <= model.u_max
-        worst_e = max(worst_e, float(np.abs(rf - y)[chunk // 2 :].max()))
+        rms.append(float(np.sqrt(np.mean((rf - y)[chunk // 2 :] ** 2))))
         if k == 0:
             tracemalloc.reset_peak()
             rss_after_first = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -230,4 +230,8 @@ def test_soak_ten_million_steps_bounded_memory(model, filters):
     # one chunk's arrays (3 outputs + inputs, 8 bytes × 10⁵ each) and nothing accumulating
     assert peak < 12 * 8 * chunk, peak
     assert rss_end - rss_after_first < 20_000, (rss_after_first, rss_end)
-    assert worst_e < 20.0  # tracking still works at the end (square edges included)
+    # tracking at the end is what it was at the start: nothing drifts over 500 s
+    for first, last in ((rms[0], rms[-2]), (rms[1], rms[-1])):
+        assert abs(last - first) <= 0.05 * first + 1e-3, rms
+    # (the 40 µm square edges through the 1 kHz prefilter saturate the amplifier: ~7 µm RMS)
+    assert max(rms) < 10.0, rms
