@@ -1,0 +1,300 @@
+"""Experiment signals to play on a rig for identification (paper §5.1).
+
+Every generator returns an :class:`Experiment`: the input array ``u`` (V) at ``fs`` (Hz), its
+duration, and the sample ranges the fits use. All signals start at ``u_start`` (default
+``u_min``), which on a Preisach plant wipes the hysteresis memory (every relay down), so a fit
+knows the memory state at the first sample; all values stay inside ``[u_min, u_max]``.
+
+Three experiments, in the order :func:`pms.identify.identify_model` plays them:
+
+* :func:`creep_step` — a long up-step followed by a shorter down-step (creep, eq. 13). Default
+  150 s + 60 s. The second step is the held-out validation of the creep fit.
+* :func:`multisine` — a periodic, random-phase, log-spaced multisine of small amplitude around an
+  operating point (electric and vibration dynamics, eqs. 2, 7, 12). Default: lines from 2 Hz to
+  4 kHz, 1 s period, peak amplitude 5 % of the range.
+* :func:`reversal_sequence` built by :func:`forc_levels` (first-order reversal curves, the fit
+  data) and :func:`decaying_levels` (decaying triangles, the validation data) for the Preisach
+  weights. The segments between reversal points are raised-cosine shaped, so that the input
+  velocity is zero at every reversal: the plant is then quasi-static exactly where the branch
+  values matter most.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "Experiment",
+    "check_range",
+    "creep_step",
+    "multisine",
+    "forc_levels",
+    "decaying_levels",
+    "random_levels",
+    "reversal_sequence",
+]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """An input to play at ``fs`` and what the fits need to know about it.
+
+    ``fit`` and ``validate`` are ``slice`` objects into ``u`` (and into the measured ``y``);
+    ``info`` holds generator-specific facts (step times, multisine period, reversal indices).
+    """
+
+    name: str
+    u: np.ndarray
+    fs: float
+    fit: slice
+    validate: slice
+    info: dict = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        """Bench time in seconds."""
+        return self.u.size / self.fs
+
+
+def check_range(u_min: float, u_max: float) -> None:
+    """Raise ValueError unless ``u_min < u_max`` are finite numbers."""
+    if not (np.isfinite(u_min) and np.isfinite(u_max)):
+        raise ValueError(f"u_min and u_max must be finite, got {u_min!r}, {u_max!r}")
+    if not u_max > u_min:
+        raise ValueError(f"u_max must exceed u_min, got u_min={u_min!r}, u_max={u_max!r}")
+
+
+def _check_fs(fs: float) -> float:
+    fs = float(fs)
+    if not (np.isfinite(fs) and fs > 0):
+        raise ValueError(f"fs must be a positive sampling rate in Hz, got {fs!r}")
+    return fs
+
+
+def _check_level(name: str, v: float, u_min: float, u_max: float) -> float:
+    v = float(v)
+    if not (np.isfinite(v) and u_min <= v <= u_max):
+        raise ValueError(f"{name}={v!r} is outside the input range [{u_min}, {u_max}] V")
+    return v
+
+
+def _cosine_move(a: float, b: float, n: int) -> np.ndarray:
+    """n samples from a (exclusive) to b (inclusive) along a raised cosine (zero end slopes)."""
+    s = np.arange(1, n + 1) / n
+    return a + (b - a) * 0.5 * (1.0 - np.cos(np.pi * s))
+
+
+def creep_step(
+    fs: float,
+    *,
+    u_min: float,
+    u_max: float,
+    u_low: float | None = None,
+    u_high: float | None = None,
+    u_back: float | None = None,
+    settle: float = 0.5,
+    hold: float = 150.0,
+    hold_back: float = 60.0,
+    edge: float = 0.005,
+) -> Experiment:
+    """Long step for the creep: ``u_low`` for ``settle`` s, up to ``u_high`` for ``hold`` s,
+    then down to ``u_back`` for ``hold_back`` s.
+
+    Defaults: ``u_low = u_min``, ``u_high`` at 80 % and ``u_back`` at 50 % of the range. The
+    edges are raised-cosine ramps of ``edge`` s (a real amplifier cannot step; the hysteresis is
+    rate independent, so only the edge's mid-time matters to the slow creep). The up-step
+    (``fit``) is fitted; the down-step (``validate``) checks the fit with only its amplitude
+    free. ``hold`` should cover the slowest creep time constant two or three times (the paper's
+    slowest pole, 0.0142 rad/s, is 70 s). Bench time ``settle + hold + hold_back``.
+    """
+    fs = _check_fs(fs)
+    check_range(u_min, u_max)
+    span = u_max - u_min
+    u_low = _check_level("u_low", u_min if u_low is None else u_low, u_min, u_max)
+    u_high = _check_level("u_high", u_min + 0.8 * span if u_high is None else u_high, u_min, u_max)
+    u_back = _check_level("u_back", u_min + 0.5 * span if u_back is None else u_back, u_min, u_max)
+    if not (u_high > u_low and u_back < u_high):
+        raise ValueError("creep_step needs u_low < u_high and u_back < u_high")
+    if min(settle, hold, hold_back) <= 0 or edge < 0:
+        raise ValueError("settle, hold and hold_back must be positive, edge non-negative")
+    n0, n1, n2 = (int(round(t * fs)) for t in (settle, hold, hold_back))
+    ne = max(1, int(round(edge * fs)))
+    if ne >= min(n1, n2):
+        raise ValueError("edge must be shorter than the holds")
+    u = np.empty(n0 + n1 + n2)
+    u[:n0] = u_low
+    u[n0 : n0 + ne] = _cosine_move(u_low, u_high, ne)
+    u[n0 + ne : n0 + n1] = u_high
+    u[n0 + n1 : n0 + n1 + ne] = _cosine_move(u_high, u_back, ne)
+    u[n0 + n1 + ne :] = u_back
+    # Effective step instants: the middle of each symmetric edge (in seconds from sample 0).
+    t_up = (n0 + 0.5 * (ne + 1) - 1) / fs
+    t_down = (n0 + n1 + 0.5 * (ne + 1) - 1) / fs
+    return Experiment(
+        "creep_step",
+        u,
+        fs,
+        fit=slice(0, n0 + n1),
+        validate=slice(n0 + n1, u.size),
+        info={"t_up": t_up, "t_down": t_down, "u_levels": (u_low, u_high, u_back), "pre": n0},
+    )
+
+
+def multisine(
+    fs: float,
+    *,
+    u_min: float,
+    u_max: float,
+    u_op: float | None = None,
+    amplitude: float | None = None,
+    f_min: float = 2.0,
+    f_max: float = 4000.0,
+    period: float = 1.0,
+    periods: int = 10,
+    lines: int = 300,
+    seed: int = 0,
+    ramp: float = 0.5,
+    u_start: float | None = None,
+) -> Experiment:
+    """Periodic random-phase multisine around ``u_op`` (small signal, for the linear dynamics).
+
+    Lines lie on the period's frequency grid ``k/period`` between ``f_min`` and ``f_max``, about
+    ``lines`` of them log-spaced (every grid line at the low end), with equal amplitudes and
+    random phases (``seed``); the whole is scaled to a peak of ``amplitude`` V about ``u_op``.
+    Defaults: ``u_op`` mid-range, ``amplitude`` 5 % of the range. The signal ramps from
+    ``u_start`` (default ``u_min``) to ``u_op`` in ``ramp`` s, then plays ``periods + 1``
+    periods; the first is a transient and is not used. ``fit`` covers the first half of the
+    steady periods, ``validate`` the second half, which plays a different phase realisation
+    (``seed + 1``): a fit on one is checked on the other. Bench time ``ramp + (periods + 2) *
+    period`` s.
+    """
+    fs = _check_fs(fs)
+    check_range(u_min, u_max)
+    span = u_max - u_min
+    u_op = _check_level("u_op", u_min + 0.5 * span if u_op is None else u_op, u_min, u_max)
+    amplitude = 0.05 * span if amplitude is None else float(amplitude)
+    if not (amplitude > 0 and u_min <= u_op - amplitude and u_op + amplitude <= u_max):
+        raise ValueError(
+            f"multisine u_op ± amplitude = {u_op} ± {amplitude} V leaves [{u_min}, {u_max}] V"
+        )
+    u_start = _check_level("u_start", u_min if u_start is None else u_start, u_min, u_max)
+    n_per = int(round(period * fs))
+    k_min = max(1, int(np.ceil(f_min * period)))
+    k_max = int(np.floor(min(f_max, 0.45 * fs) * period))
+    if k_max <= k_min or periods < 2:
+        raise ValueError("multisine needs f_min < f_max < 0.45 fs, and at least 2 periods")
+    k = np.unique(np.round(np.geomspace(k_min, k_max, lines)).astype(int))
+    half = periods // 2
+    blocks = []
+    for s in (seed, seed + 1):
+        phase = np.random.default_rng(s).uniform(0.0, 2.0 * np.pi, k.size)
+        t = np.arange(n_per) / fs
+        x = np.cos(2.0 * np.pi * np.outer(t, k / period) + phase).sum(axis=1)
+        x *= amplitude / np.max(np.abs(x))
+        blocks.append(x)
+    n_ramp = max(1, int(round(ramp * fs)))
+    u = np.concatenate(
+        [
+            _cosine_move(u_start, u_op, n_ramp),
+            u_op + np.tile(blocks[0], half + 1),
+            u_op + np.tile(blocks[1], periods - half + 1),
+        ]
+    )
+    a = n_ramp + n_per  # after the transient period of the first realisation
+    b = n_ramp + (half + 1) * n_per
+    return Experiment(
+        "multisine",
+        u,
+        fs,
+        fit=slice(a, b),
+        validate=slice(b + n_per, u.size),
+        info={"period": n_per / fs, "freqs": k / period, "u_op": u_op, "amplitude": amplitude},
+    )
+
+
+def forc_levels(u_min: float, u_max: float, n: int) -> np.ndarray:
+    """Reversal levels of ``n`` first-order reversal curves on the grid of ``n`` cells.
+
+    From ``u_min`` up to ``u_max``, then for each grid edge β = u_max − h, …, u_min down to β and
+    back up to ``u_max``: every (α, β) cell of the Preisach triangle is crossed.
+    """
+    check_range(u_min, u_max)
+    edges = np.linspace(u_min, u_max, n + 1)
+    levels = [u_min, u_max]
+    for beta in edges[-2::-1]:
+        levels += [beta, u_max]
+    return np.asarray(levels)
+
+
+def decaying_levels(u_min: float, u_max: float, cycles: int = 12) -> np.ndarray:
+    """Decaying triangle: u_min, u_max, then alternating reversals shrinking to mid-range."""
+    check_range(u_min, u_max)
+    c, a = 0.5 * (u_min + u_max), 0.5 * (u_max - u_min)
+    amp = a * np.linspace(1.0, 0.05, cycles)
+    levels = [u_min]
+    for x in amp:
+        levels += [c + x, c - x]
+    return np.asarray(levels)
+
+
+def random_levels(u_min: float, u_max: float, count: int = 40, seed: int = 0) -> np.ndarray:
+    """Random reversal levels (alternating up/down moves of random size) inside the range."""
+    check_range(u_min, u_max)
+    rng = np.random.default_rng(seed)
+    levels = [u_min]
+    up = True
+    for _ in range(count):
+        x = levels[-1]
+        lo, hi = (x, u_max) if up else (u_min, x)
+        levels.append(lo + (hi - lo) * rng.uniform(0.2, 1.0) if up else hi - (hi - lo) * rng.uniform(0.2, 1.0))
+        up = not up
+    return np.asarray(levels)
+
+
+def reversal_sequence(
+    fs: float,
+    levels: np.ndarray,
+    *,
+    u_min: float,
+    u_max: float,
+    speed: float | None = None,
+    dwell: float = 0.0,
+    name: str = "quasi_static",
+) -> Experiment:
+    """Quasi-static input through the given reversal ``levels`` (V).
+
+    Raised-cosine moves between consecutive levels with peak slew ``speed`` V/s (default: the
+    range in 1 s), each followed by ``dwell`` s at the level. Each reversal is a single sample at
+    exactly its level; ``info["turns"]`` lists those sample indices. The whole signal is the
+    ``fit`` range (there is no split: play a second sequence to validate). Bench time:
+    ``sum(π |Δ| / (2 speed)) + dwell · len(levels)``.
+    """
+    fs = _check_fs(fs)
+    check_range(u_min, u_max)
+    lv = np.asarray(levels, dtype=float)
+    if lv.ndim != 1 or lv.size < 2 or not np.all(np.isfinite(lv)):
+        raise ValueError("levels must be a finite 1-D array of at least two reversal levels")
+    if lv.min() < u_min or lv.max() > u_max:
+        raise ValueError(f"levels leave the input range [{u_min}, {u_max}] V")
+    speed = (u_max - u_min) if speed is None else float(speed)
+    if not speed > 0:
+        raise ValueError("speed must be positive (V/s)")
+    parts = [np.array([lv[0]])]
+    turns = [0]
+    n_dwell = int(round(dwell * fs))
+    pos = 1
+    for a, b in zip(lv[:-1], lv[1:]):
+        if n_dwell:
+            parts.append(np.full(n_dwell, a))
+            pos += n_dwell
+        n = max(2, int(np.ceil(np.pi * abs(b - a) / (2.0 * speed) * fs)))
+        parts.append(_cosine_move(a, b, n))
+        pos += n
+        turns.append(pos - 1)
+    if n_dwell:
+        parts.append(np.full(n_dwell, lv[-1]))
+    u = np.concatenate(parts)
+    return Experiment(name, u, fs, fit=slice(0, u.size), validate=slice(0, 0),
+                      info={"turns": np.asarray(turns), "levels": lv})
