@@ -99,13 +99,15 @@ def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
 
 
 def frequency_response(
-    u, y, fs: float, *, nperseg: int, periodic: bool = False
+    u, y, fs: float, *, nperseg: int, periodic: bool = False, lines=None
 ) -> FrequencyResponse:
     """H1 frequency-response estimate of y against u with coherence.
 
     ``nperseg`` samples per segment; ``periodic=True`` when u is periodic with that period
     (rectangular window, no overlap, only the excited lines returned), else a Hann window
-    with 50 % overlap and all bins.
+    with 50 % overlap and all bins. ``lines`` (Hz): keep only the bins nearest these
+    frequencies (the excited lines, when u is not the excitation itself but, say, the
+    hysteresis output it produced).
     """
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -129,7 +131,12 @@ def frequency_response(
     _, coh = scipy.signal.coherence(ut, yt, **kw)
     n_avg = ut.size // nperseg if periodic else max(1, 2 * ut.size // nperseg - 1)
     keep = f > 0
-    if periodic:
+    if lines is not None:
+        sel = np.zeros(f.size, bool)
+        sel[np.clip(np.searchsorted(f, np.asarray(lines, float) - 0.5 * (f[1] - f[0])),
+                    0, f.size - 1)] = True
+        keep &= sel
+    elif periodic:
         keep &= Suu > 1e-6 * Suu.max()
     if not keep.any() or Suu.max() == 0.0:
         raise ValueError("linear: the input has no power at any frequency")
@@ -138,7 +145,9 @@ def frequency_response(
 
 
 def ev_response(x: np.ndarray, f: np.ndarray, fs: float | None) -> np.ndarray:
-    """Response of G_ev(τ, ω_a, ξ_a, ω_m, ξ_m, k) at f Hz: continuous, or its ZOH equivalent."""
+    """Response of G_ev(τ, ω_a, ξ_a, ω_m, ξ_m, k) at f Hz: continuous, or its ZOH equivalent.
+
+    With ``fs=None`` a complex f gives G_ev at s = 2πj f (e.g. f = −p/(2πj) for s = −p)."""
     tau, wa, za, wm, zm, k = x
     # State space of the cascade: 1st-order lag → amplifier pair → mechanical pair.
     A = np.array(
@@ -152,7 +161,7 @@ def ev_response(x: np.ndarray, f: np.ndarray, fs: float | None) -> np.ndarray:
     )
     B = np.array([1.0, 0, 0, 0, 0])
     C = np.array([0, 0, 0, k, 0])
-    f = np.asarray(f, dtype=float)
+    f = np.atleast_1d(np.asarray(f))  # complex f = s/(2πj) evaluates off the jω axis
     if fs is None:
         s = 2j * np.pi * f
         M = s[:, None, None] * np.eye(5) - A
@@ -240,6 +249,7 @@ def linear(
     f_report: float = 1000.0,
     creep: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
     validation: tuple | None = None,
+    lines=None,
     error_floor: float = 3e-3,
 ) -> LinearFit:
     """Fit (τ, ω_a, ξ_a, ω_m, ξ_m, gain) to a small-signal record u → y at ``fs`` Hz.
@@ -249,7 +259,8 @@ def linear(
     (default 1 Hz resolution). ``f_min``/``f_max`` bound the fitted band (default: the excited
     band, from 20 Hz when no ``creep=(zeros, poles)`` is given, since creep is not in the
     model then). ``validation=(u_v, y_v)``: a held-out record of another realisation; without
-    it the last third of the record is held out. Returns a :class:`LinearFit`.
+    it the last third of the record is held out. ``lines`` (Hz) restricts the estimate to the
+    excited lines (see :func:`frequency_response`). Returns a :class:`LinearFit`.
     """
     fs = _checks.positive("fs", fs)
     if period is not None:
@@ -268,7 +279,7 @@ def linear(
         zeros, poles = (), ()
     else:
         zeros, poles = (tuple(float(v) for v in c) for c in creep)
-    fr = frequency_response(u, y, fs, nperseg=nper, periodic=periodic)
+    fr = frequency_response(u, y, fs, nperseg=nper, periodic=periodic, lines=lines)
     lo = (fr.f.min() if zeros else max(fr.f.min(), 20.0)) if f_min is None else f_min
     hi = min(fr.f.max(), 0.45 * fs) if f_max is None else f_max
     band = (fr.f >= lo) & (fr.f <= hi)
@@ -302,7 +313,7 @@ def linear(
         hm = ev_response(x, est.f[sel], fs) * creep_response(zeros, poles, est.f[sel])
         return float(np.sqrt(np.mean(np.abs(hm / est.H[sel] - 1.0) ** 2)))
 
-    frv = frequency_response(uv, yv, fs, nperseg=nper, periodic=periodic)
+    frv = frequency_response(uv, yv, fs, nperseg=nper, periodic=periodic, lines=lines)
     return LinearFit(
         *(float(v) for v in x),
         estimate=fr,

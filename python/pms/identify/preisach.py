@@ -89,7 +89,9 @@ def select_rows(u: np.ndarray, n: int, u_min: float, u_max: float, per_cell: int
 def quasi_static_output(
     y, fs: float, *, creep: CreepFit | tuple | None = None, dynamics: LinearFit | None = None
 ) -> tuple[np.ndarray, float]:
-    """(y divided by the creep from a rest state at sample 0, delay T_d in s to read it at)."""
+    """(y divided by the creep from a rest state at sample 0, delay T_d in s to read it at).
+
+    The gain stays in y: Γ carries the static gain (k_ev = 1)."""
     y = np.asarray(y, float)
     if creep is not None:
         zeros, poles = (creep.zeros, creep.poles) if isinstance(creep, CreepFit) else creep
@@ -105,7 +107,6 @@ def quasi_static_output(
     if dynamics is not None:
         d = dynamics
         delay += d.tau + 2 * d.amp_zeta / d.amp_wn + 2 * d.mech_zeta / d.mech_wn
-        y = y / d.gain
     return y, delay
 
 
