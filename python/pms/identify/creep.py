@@ -32,7 +32,7 @@ import scipy.optimize
 from pms.identify import _checks
 from pms.identify.linear import LinearFit, ev_response
 
-__all__ = ["CreepFit", "creep", "step_edges", "creep_step_response"]
+__all__ = ["CreepFit", "creep", "creep_step_response", "step_edges"]
 
 
 @dataclass(frozen=True)
@@ -146,8 +146,11 @@ def creep(
     t_up, du = edges[0]
     if t_skip is None:
         if dynamics is not None:
-            slow = min(1 / dynamics.tau, dynamics.amp_zeta * dynamics.amp_wn,
-                       dynamics.mech_zeta * dynamics.mech_wn)
+            slow = min(
+                1 / dynamics.tau,
+                dynamics.amp_zeta * dynamics.amp_wn,
+                dynamics.mech_zeta * dynamics.mech_wn,
+            )
             t_skip = 12.0 / slow
         else:
             t_skip = 0.05
@@ -177,15 +180,30 @@ def creep(
         return sol.x, M @ sol.x - yb
 
     p0 = np.geomspace(2.0 / (t_end - t_up), 0.5 / t_skip, pairs)
-    res = scipy.optimize.least_squares(lambda lp: inner(lp)[1], np.log(p0), method="trf",
-                                       diff_step=1e-4)
+    res = scipy.optimize.least_squares(
+        lambda lp: inner(lp)[1], np.log(p0), method="trf", diff_step=1e-4
+    )
     coef, r = inner(res.x)
     p = np.exp(res.x)
     c, b = coef[0], coef[1:]
     if dynamics is not None:
-        b = b / ev_response(np.array([dynamics.tau, dynamics.amp_wn, dynamics.amp_zeta,
-                                      dynamics.mech_wn, dynamics.mech_zeta, 1.0]),
-                            -p / (2j * np.pi), None).real
+        b = (
+            b
+            / ev_response(
+                np.array(
+                    [
+                        dynamics.tau,
+                        dynamics.amp_wn,
+                        dynamics.amp_zeta,
+                        dynamics.mech_wn,
+                        dynamics.mech_zeta,
+                        1.0,
+                    ]
+                ),
+                -p / (2j * np.pi),
+                None,
+            ).real
+        )
     A = c + b.sum() - y0
     if not (np.isfinite(A) and A * sign > 0):
         raise ValueError("creep: the output does not follow the step; check u and y")
@@ -207,12 +225,14 @@ def creep(
         yv = y[vsel] - base
         # Bin the held-out record like the fitted one (equal weight per decade after its edge).
         tv = t[vsel] - edges[1][0]
-        kb = np.minimum((np.log(tv / t_skip) / np.log(tv[-1] / t_skip) * bins).astype(int),
-                        bins - 1)
+        kb = np.minimum(
+            (np.log(tv / t_skip) / np.log(tv[-1] / t_skip) * bins).astype(int), bins - 1
+        )
         cnt = np.bincount(kb, minlength=bins)
         ok = cnt > 0
-        Mb = np.column_stack([np.bincount(kb, weights=col, minlength=bins)[ok] / cnt[ok]
-                              for col in M.T])
+        Mb = np.column_stack(
+            [np.bincount(kb, weights=col, minlength=bins)[ok] / cnt[ok] for col in M.T]
+        )
         yvb = np.bincount(kb, weights=yv, minlength=bins)[ok] / cnt[ok]
         hv, *_ = np.linalg.lstsq(Mb, yvb, rcond=None)
         val = float(np.sqrt(np.mean((Mb @ hv - yvb) ** 2)) / max(abs(hv).max(), 1e-300))

@@ -40,7 +40,7 @@ import scipy.signal
 
 from pms.identify import _checks
 
-__all__ = ["LinearFit", "frequency_response", "ev_response", "creep_response", "linear"]
+__all__ = ["LinearFit", "creep_response", "ev_response", "frequency_response", "linear"]
 
 _NAMES = ("tau", "amp_wn", "amp_zeta", "mech_wn", "mech_zeta", "gain")
 
@@ -123,9 +123,15 @@ def frequency_response(
     m = (ut.size // nperseg) * nperseg if periodic else ut.size
     ut, yt = ut[:m], yt[:m]
     if periodic:
-        kw = dict(fs=fs, window="boxcar", nperseg=nperseg, noverlap=0, detrend=False)
+        kw = {"fs": fs, "window": "boxcar", "nperseg": nperseg, "noverlap": 0, "detrend": False}
     else:
-        kw = dict(fs=fs, window="hann", nperseg=nperseg, noverlap=nperseg // 2, detrend=False)
+        kw = {
+            "fs": fs,
+            "window": "hann",
+            "nperseg": nperseg,
+            "noverlap": nperseg // 2,
+            "detrend": False,
+        }
     f, Suu = scipy.signal.welch(ut, **kw)
     _, Suy = scipy.signal.csd(ut, yt, **kw)
     _, coh = scipy.signal.coherence(ut, yt, **kw)
@@ -133,8 +139,11 @@ def frequency_response(
     keep = f > 0
     if lines is not None:
         sel = np.zeros(f.size, bool)
-        sel[np.clip(np.searchsorted(f, np.asarray(lines, float) - 0.5 * (f[1] - f[0])),
-                    0, f.size - 1)] = True
+        sel[
+            np.clip(
+                np.searchsorted(f, np.asarray(lines, float) - 0.5 * (f[1] - f[0])), 0, f.size - 1
+            )
+        ] = True
         keep &= sel
     elif periodic:
         keep &= Suu > 1e-6 * Suu.max()
@@ -264,7 +273,7 @@ def linear(
     """
     fs = _checks.positive("fs", fs)
     if period is not None:
-        nper = int(round(_checks.positive("period", period) * fs))
+        nper = round(_checks.positive("period", period) * fs)
         periodic = True
     else:
         nper = int(nperseg) if nperseg is not None else int(2 ** np.ceil(np.log2(fs)))

@@ -30,8 +30,8 @@ state at the first sample (a rig should rest at ``u_min`` before the run).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -40,8 +40,14 @@ from pms.identify.creep import CreepFit, creep
 from pms.identify.linear import LinearFit, linear
 from pms.identify.preisach import PreisachFit, nrmse, preisach
 
-__all__ = ["Plan", "Identification", "identification_plan", "identify", "identify_model",
-           "MAX_BENCH_TIME"]
+__all__ = [
+    "MAX_BENCH_TIME",
+    "Identification",
+    "Plan",
+    "identification_plan",
+    "identify",
+    "identify_model",
+]
 
 MAX_BENCH_TIME = 600.0  # s
 
@@ -102,17 +108,30 @@ def identification_plan(
     speed = span if speed is None else _checks.positive("speed", speed)
     amp = 0.1 * span if multisine_amplitude is None else multisine_amplitude
     ex = {}
-    ex["creep"] = signals.creep_step(fs, u_min=u_min, u_max=u_max, hold=creep_hold,
-                                     hold_back=creep_back)
+    ex["creep"] = signals.creep_step(
+        fs, u_min=u_min, u_max=u_max, hold=creep_hold, hold_back=creep_back
+    )
     back = ex["creep"].info["u_levels"][2]
-    ex["multisine"] = signals.multisine(fs, u_min=u_min, u_max=u_max, amplitude=amp,
-                                        periods=multisine_periods, u_start=back)
+    ex["multisine"] = signals.multisine(
+        fs, u_min=u_min, u_max=u_max, amplitude=amp, periods=multisine_periods, u_start=back
+    )
     u_op = ex["multisine"].info["u_op"]
-    ex["forc"] = signals.reversal_sequence(fs, signals.forc_levels(u_min, u_max, forc),
-                                           u_min=u_min, u_max=u_max, speed=speed, name="forc")
-    ex["triangles"] = signals.reversal_sequence(fs, signals.decaying_levels(u_min, u_max),
-                                                u_min=u_min, u_max=u_max, speed=speed,
-                                                name="triangles")
+    ex["forc"] = signals.reversal_sequence(
+        fs,
+        signals.forc_levels(u_min, u_max, forc),
+        u_min=u_min,
+        u_max=u_max,
+        speed=speed,
+        name="forc",
+    )
+    ex["triangles"] = signals.reversal_sequence(
+        fs,
+        signals.decaying_levels(u_min, u_max),
+        u_min=u_min,
+        u_max=u_max,
+        speed=speed,
+        name="triangles",
+    )
     parts, offsets, pos = [], {}, 0
     last = u_min
     for name in ("creep", "multisine", "forc", "triangles"):
@@ -129,8 +148,10 @@ def identification_plan(
     u = np.concatenate(parts)
     plan = Plan(u, fs, float(u_min), float(u_max), ex, offsets)
     if plan.duration > MAX_BENCH_TIME:
-        raise ValueError(f"the plan takes {plan.duration:.0f} s of bench time, over "
-                         f"{MAX_BENCH_TIME:.0f} s; shorten the creep holds")
+        raise ValueError(
+            f"the plan takes {plan.duration:.0f} s of bench time, over "
+            f"{MAX_BENCH_TIME:.0f} s; shorten the creep holds"
+        )
     return plan
 
 
@@ -155,21 +176,34 @@ class Identification:
         m, lf, cf, pf = self.model, self.linear, self.creep, self.preisach
         hz = 1 / (2 * np.pi)
         lines = [
-            f"bench time {self.plan.duration:.1f} s at {self.plan.fs:g} Hz, "
-            f"compute {self.compute_time:.1f} s",
-            f"electric:   tau = {m.tau * 1e3:.4f} ms, amplifier {m.amp_wn * hz:.2f} Hz "
-            f"(zeta {m.amp_zeta:.4f})",
-            f"mechanical: {m.mech_wn * hz:.2f} Hz (zeta {m.mech_zeta:.4f}); small-signal gain "
-            f"through the identified hysteresis {lf.gain:.4f} (1 = consistent)",
-            f"  frequency response error up to {lf.f_report:g} Hz: fit {100 * lf.fit_error:.2f} %,"
-            f" held out {100 * lf.validation_error:.2f} %",
+            (
+                f"bench time {self.plan.duration:.1f} s at {self.plan.fs:g} Hz, "
+                f"compute {self.compute_time:.1f} s"
+            ),
+            (
+                f"electric:   tau = {m.tau * 1e3:.4f} ms, amplifier {m.amp_wn * hz:.2f} Hz "
+                f"(zeta {m.amp_zeta:.4f})"
+            ),
+            (
+                f"mechanical: {m.mech_wn * hz:.2f} Hz (zeta {m.mech_zeta:.4f}); small-signal gain "
+                f"through the identified hysteresis {lf.gain:.4f} (1 = consistent)"
+            ),
+            (
+                f"  frequency response error up to {lf.f_report:g} Hz: fit {100 * lf.fit_error:.2f} %,"
+                f" held out {100 * lf.validation_error:.2f} %"
+            ),
             "creep zeros " + ", ".join(f"{z:.4g}" for z in m.creep_zeros) + " rad/s",
-            "creep poles " + ", ".join(f"{p:.4g}" for p in m.creep_poles)
+            "creep poles "
+            + ", ".join(f"{p:.4g}" for p in m.creep_poles)
             + f" rad/s (DC gain {cf.dc_gain:.4f})",
-            f"  step response error: fit {100 * cf.fit_error:.3f} %, held out "
-            f"{100 * cf.validation_error:.3f} % of the step",
-            f"hysteresis: {m.hysteresis.n} cells over [{m.u_min:g}, {m.u_max:g}] V, output "
-            f"{m.hysteresis.output_range[0]:.3f} … {m.hysteresis.output_range[1]:.3f} µm",
+            (
+                f"  step response error: fit {100 * cf.fit_error:.3f} %, held out "
+                f"{100 * cf.validation_error:.3f} % of the step"
+            ),
+            (
+                f"hysteresis: {m.hysteresis.n} cells over [{m.u_min:g}, {m.u_max:g}] V, output "
+                f"{m.hysteresis.output_range[0]:.3f} … {m.hysteresis.output_range[1]:.3f} µm"
+            ),
             f"  NRMSE: fit {100 * pf.fit_error:.3f} %, held out {100 * pf.validation_error:.3f} %",
             f"whole model on held-out triangles: NRMSE {100 * self.model_error:.3f} %",
             f"sensor noise {self.noise_rms:.4g} µm RMS",
@@ -219,8 +253,15 @@ def identify(
     return fit_recording(plan, y, n=n, pairs=pairs, smoothness=smoothness, model_cls=PMSModel)
 
 
-def fit_recording(plan: Plan, y: np.ndarray, *, n: int = 30, pairs: int = 5,
-                  smoothness: float = 0.02, model_cls=None) -> Identification:
+def fit_recording(
+    plan: Plan,
+    y: np.ndarray,
+    *,
+    n: int = 30,
+    pairs: int = 5,
+    smoothness: float = 0.02,
+    model_cls=None,
+) -> Identification:
     """The fits of :func:`identify` on a record ``y`` of the plan's input."""
     if model_cls is None:
         from pms.plant import PMSModel as model_cls
@@ -234,10 +275,18 @@ def fit_recording(plan: Plan, y: np.ndarray, *, n: int = 30, pairs: int = 5,
 
     def lin(x, creep_fit):
         c = None if creep_fit is None else (creep_fit.zeros, creep_fit.poles)
-        return linear(plan.part("multisine", x, "fit"), plan.part("multisine", y, "fit"), fs,
-                      period=per, lines=lines, creep=c,
-                      validation=(plan.part("multisine", x, "validate"),
-                                  plan.part("multisine", y, "validate")))
+        return linear(
+            plan.part("multisine", x, "fit"),
+            plan.part("multisine", y, "fit"),
+            fs,
+            period=per,
+            lines=lines,
+            creep=c,
+            validation=(
+                plan.part("multisine", x, "validate"),
+                plan.part("multisine", y, "validate"),
+            ),
+        )
 
     def cr(dyn):
         return creep(plan.part("creep", u), plan.part("creep", y), fs, pairs=pairs, dynamics=dyn)
@@ -254,9 +303,15 @@ def fit_recording(plan: Plan, y: np.ndarray, *, n: int = 30, pairs: int = 5,
         # Read v `delay` later; hand preisach() the already corrected output.
         tk = np.arange(u.size) + shift
         vs = np.interp(tk, np.arange(u.size), v)
-        return preisach(u[o_f : o_f + n_f], vs[o_f : o_f + n_f], n=n, u_min=plan.u_min,
-                        u_max=plan.u_max, smoothness=smoothness,
-                        validation=(u[o_t : o_t + n_t], vs[o_t : o_t + n_t]))
+        return preisach(
+            u[o_f : o_f + n_f],
+            vs[o_f : o_f + n_f],
+            n=n,
+            u_min=plan.u_min,
+            u_max=plan.u_max,
+            smoothness=smoothness,
+            validation=(u[o_t : o_t + n_t], vs[o_t : o_t + n_t]),
+        )
 
     def gamma(pf):
         H = pf.hysteresis.copy()
@@ -270,7 +325,7 @@ def fit_recording(plan: Plan, y: np.ndarray, *, n: int = 30, pairs: int = 5,
     c2 = cr(lin1)
     p2 = hyst(c2, lin1)
     lin2 = lin(gamma(p2), c2)
-    noise = _noise_rms(plan.part("multisine", y, "fit"), int(round(per * fs)))
+    noise = _noise_rms(plan.part("multisine", y, "fit"), round(per * fs))
     model = model_cls(
         tau=lin2.tau,
         amp_wn=lin2.amp_wn,
@@ -287,8 +342,9 @@ def fit_recording(plan: Plan, y: np.ndarray, *, n: int = 30, pairs: int = 5,
     )
     y_model = model.simulate(u, fs)
     err = nrmse(y_model[o_t : o_t + n_t], y[o_t : o_t + n_t])
-    return Identification(model, lin2, lin0, c2, p2, plan, y, noise, err, y_model,
-                          time.perf_counter() - t0)
+    return Identification(
+        model, lin2, lin0, c2, p2, plan, y, noise, err, y_model, time.perf_counter() - t0
+    )
 
 
 def identify_model(

@@ -27,6 +27,7 @@ turning points (see :mod:`pms.identify.signals`), the residual dynamic error is 
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +39,7 @@ from pms.identify import _checks
 from pms.identify.creep import CreepFit
 from pms.identify.linear import LinearFit
 
-__all__ = ["PreisachFit", "preisach", "quasi_static_output", "select_rows", "nrmse"]
+__all__ = ["PreisachFit", "nrmse", "preisach", "quasi_static_output", "select_rows"]
 
 
 @dataclass(frozen=True)
@@ -71,7 +72,7 @@ def select_rows(u: np.ndarray, n: int, u_min: float, u_max: float, per_cell: int
     ends = np.unique(np.r_[0, turns, u.size - 1])
     step = (u_max - u_min) / (n * per_cell)
     picks = [ends]
-    for a, b in zip(ends[:-1], ends[1:]):
+    for a, b in itertools.pairwise(ends):
         seg = u[a : b + 1]
         lo, hi = min(seg[0], seg[-1]), max(seg[0], seg[-1])
         levels = np.arange(np.ceil((lo - u_min) / step), np.floor((hi - u_min) / step) + 1)

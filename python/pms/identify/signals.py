@@ -21,6 +21,7 @@ Three experiments, in the order :func:`pms.identify.identify_model` plays them:
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,9 +30,9 @@ __all__ = [
     "Experiment",
     "check_range",
     "creep_step",
-    "multisine",
-    "forc_levels",
     "decaying_levels",
+    "forc_levels",
+    "multisine",
     "random_levels",
     "reversal_sequence",
 ]
@@ -119,8 +120,8 @@ def creep_step(
         raise ValueError("creep_step needs u_low < u_high and u_back < u_high")
     if min(settle, hold, hold_back) <= 0 or edge < 0:
         raise ValueError("settle, hold and hold_back must be positive, edge non-negative")
-    n0, n1, n2 = (int(round(t * fs)) for t in (settle, hold, hold_back))
-    ne = max(1, int(round(edge * fs)))
+    n0, n1, n2 = (round(t * fs) for t in (settle, hold, hold_back))
+    ne = max(1, round(edge * fs))
     if ne >= min(n1, n2):
         raise ValueError("edge must be shorter than the holds")
     u = np.empty(n0 + n1 + n2)
@@ -180,7 +181,7 @@ def multisine(
             f"multisine u_op ± amplitude = {u_op} ± {amplitude} V leaves [{u_min}, {u_max}] V"
         )
     u_start = _check_level("u_start", u_min if u_start is None else u_start, u_min, u_max)
-    n_per = int(round(period * fs))
+    n_per = round(period * fs)
     k_min = max(1, int(np.ceil(f_min * period)))
     k_max = int(np.floor(min(f_max, 0.45 * fs) * period))
     if k_max <= k_min or periods < 2:
@@ -194,7 +195,7 @@ def multisine(
         x = np.cos(2.0 * np.pi * np.outer(t, k / period) + phase).sum(axis=1)
         x *= amplitude / np.max(np.abs(x))
         blocks.append(x)
-    n_ramp = max(1, int(round(ramp * fs)))
+    n_ramp = max(1, round(ramp * fs))
     u = np.concatenate(
         [
             _cosine_move(u_start, u_op, n_ramp),
@@ -248,7 +249,9 @@ def random_levels(u_min: float, u_max: float, count: int = 40, seed: int = 0) ->
     for _ in range(count):
         x = levels[-1]
         lo, hi = (x, u_max) if up else (u_min, x)
-        levels.append(lo + (hi - lo) * rng.uniform(0.2, 1.0) if up else hi - (hi - lo) * rng.uniform(0.2, 1.0))
+        levels.append(
+            lo + (hi - lo) * rng.uniform(0.2, 1.0) if up else hi - (hi - lo) * rng.uniform(0.2, 1.0)
+        )
         up = not up
     return np.asarray(levels)
 
@@ -283,9 +286,9 @@ def reversal_sequence(
         raise ValueError("speed must be positive (V/s)")
     parts = [np.array([lv[0]])]
     turns = [0]
-    n_dwell = int(round(dwell * fs))
+    n_dwell = round(dwell * fs)
     pos = 1
-    for a, b in zip(lv[:-1], lv[1:]):
+    for a, b in itertools.pairwise(lv):
         if n_dwell:
             parts.append(np.full(n_dwell, a))
             pos += n_dwell
@@ -296,5 +299,11 @@ def reversal_sequence(
     if n_dwell:
         parts.append(np.full(n_dwell, lv[-1]))
     u = np.concatenate(parts)
-    return Experiment(name, u, fs, fit=slice(0, u.size), validate=slice(0, 0),
-                      info={"turns": np.asarray(turns), "levels": lv})
+    return Experiment(
+        name,
+        u,
+        fs,
+        fit=slice(0, u.size),
+        validate=slice(0, 0),
+        info={"turns": np.asarray(turns), "levels": lv},
+    )
