@@ -79,8 +79,7 @@ class Plan:
 
 def _link(a: float, b: float, fs: float, speed: float) -> np.ndarray:
     n = max(2, int(np.ceil(np.pi * abs(b - a) / (2 * speed) * fs)))
-    s = np.arange(1, n + 1) / n
-    return a + (b - a) * 0.5 * (1 - np.cos(np.pi * s))
+    return signals._cosine_move(a, b, n)
 
 
 def identification_plan(

@@ -84,7 +84,9 @@ def _check_level(name: str, v: float, u_min: float, u_max: float) -> float:
 def _cosine_move(a: float, b: float, n: int) -> np.ndarray:
     """n samples from a (exclusive) to b (inclusive) along a raised cosine (zero end slopes)."""
     s = np.arange(1, n + 1) / n
-    return a + (b - a) * 0.5 * (1.0 - np.cos(np.pi * s))
+    x = a + (b - a) * 0.5 * (1.0 - np.cos(np.pi * s))
+    x[-1] = b  # exactly, and never past either end by a rounding error
+    return np.clip(x, min(a, b), max(a, b))
 
 
 def creep_step(
@@ -198,7 +200,8 @@ def multisine(
     n_ramp = max(1, round(ramp * fs))
     u = np.concatenate(
         [
-            _cosine_move(u_start, u_op, n_ramp),
+            [u_start],
+            _cosine_move(u_start, u_op, n_ramp - 1) if n_ramp > 1 else [],
             u_op + np.tile(blocks[0], half + 1),
             u_op + np.tile(blocks[1], periods - half + 1),
         ]
@@ -226,7 +229,7 @@ def forc_levels(u_min: float, u_max: float, n: int) -> np.ndarray:
     levels = [u_min, u_max]
     for beta in edges[-2::-1]:
         levels += [beta, u_max]
-    return np.asarray(levels)
+    return np.clip(np.asarray(levels), u_min, u_max)
 
 
 def decaying_levels(u_min: float, u_max: float, cycles: int = 12) -> np.ndarray:
@@ -237,7 +240,7 @@ def decaying_levels(u_min: float, u_max: float, cycles: int = 12) -> np.ndarray:
     levels = [u_min]
     for x in amp:
         levels += [c + x, c - x]
-    return np.asarray(levels)
+    return np.clip(np.asarray(levels), u_min, u_max)  # c ± a may round past the ends
 
 
 def random_levels(u_min: float, u_max: float, count: int = 40, seed: int = 0) -> np.ndarray:
@@ -253,7 +256,7 @@ def random_levels(u_min: float, u_max: float, count: int = 40, seed: int = 0) ->
             lo + (hi - lo) * rng.uniform(0.2, 1.0) if up else hi - (hi - lo) * rng.uniform(0.2, 1.0)
         )
         up = not up
-    return np.asarray(levels)
+    return np.clip(np.asarray(levels), u_min, u_max)
 
 
 def reversal_sequence(
