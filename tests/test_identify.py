@@ -79,8 +79,14 @@ def test_signals_reject_bad_ranges():
 
 
 # ------------------------------------------------------------------------------ linear
-TRUE_EV = dict(tau=3.1e-4, amp_wn=2 * np.pi * 620.0, amp_zeta=0.52, mech_wn=2 * np.pi * 905.0,
-               mech_zeta=0.045, gain=0.83)
+TRUE_EV = {
+    "tau": 3.1e-4,
+    "amp_wn": 2 * np.pi * 620.0,
+    "amp_zeta": 0.52,
+    "mech_wn": 2 * np.pi * 905.0,
+    "mech_zeta": 0.045,
+    "gain": 0.83,
+}
 
 
 def _scipy_ev_output(u, fs, p):
@@ -104,22 +110,29 @@ def lti_record():
 
 def test_linear_recovers_a_known_lti_system(lti_record):
     e, y = lti_record
-    fit = linear(e.u[e.fit], y[e.fit], FS, period=e.info["period"],
-                 validation=(e.u[e.validate], y[e.validate]))
+    fit = linear(
+        e.u[e.fit],
+        y[e.fit],
+        FS,
+        period=e.info["period"],
+        validation=(e.u[e.validate], y[e.validate]),
+    )
     for k, v in TRUE_EV.items():
         assert getattr(fit, k) == pytest.approx(v, rel=5e-3), k
     assert fit.mech_wn == pytest.approx(TRUE_EV["mech_wn"], rel=1e-3)
     assert fit.validation_error < 0.01
     # The model's sampled response against scipy's freqz of the same ZOH system.
     f = np.geomspace(20.0, 1000.0, 50)
-    x = np.array([TRUE_EV[k] for k in ("tau", "amp_wn", "amp_zeta", "mech_wn", "mech_zeta",
-                                      "gain")])
+    x = np.array(
+        [TRUE_EV[k] for k in ("tau", "amp_wn", "amp_zeta", "mech_wn", "mech_zeta", "gain")]
+    )
     np.testing.assert_allclose(fit.response(f), ev_response(x, f, FS), rtol=0.01)
 
 
 def test_ev_response_matches_scipy_freqz():
-    x = np.array([TRUE_EV[k] for k in ("tau", "amp_wn", "amp_zeta", "mech_wn", "mech_zeta",
-                                      "gain")])
+    x = np.array(
+        [TRUE_EV[k] for k in ("tau", "amp_wn", "amp_zeta", "mech_wn", "mech_zeta", "gain")]
+    )
     u = np.zeros(4096)
     u[0] = 1.0
     h = _scipy_ev_output(u, FS, TRUE_EV)
@@ -156,7 +169,7 @@ def _creep_record(fs, amplitudes=(38.0, -17.0), noise=0.01, seed=3):
     t = np.arange(e.u.size) / fs
     sysc = scipy.signal.lti([-z for z in TRUE_CREEP[0]], [-p for p in TRUE_CREEP[1]], 1.0)
     y = np.zeros(t.size)
-    for (t0, a) in zip((e.info["t_up"], e.info["t_down"]), amplitudes):
+    for t0, a in zip((e.info["t_up"], e.info["t_down"]), amplitudes):
         m = t >= t0
         _, s = sysc.step(T=t[m] - t0)
         y[m] += a * s
@@ -179,8 +192,9 @@ def test_creep_recovers_known_pairs_and_predicts_the_held_out_step():
     # Interlacing p1 < z1 < p2 < ... (a spring-damper chain).
     inter = np.ravel(np.column_stack([fit.poles, fit.zeros]))
     assert np.all(np.diff(inter) > 0)
-    np.testing.assert_allclose(creep_step_response(fit.zeros, fit.poles, [0.0, 1e6]),
-                               [1.0, fit.dc_gain], rtol=1e-9)
+    np.testing.assert_allclose(
+        creep_step_response(fit.zeros, fit.poles, [0.0, 1e6]), [1.0, fit.dc_gain], rtol=1e-9
+    )
 
 
 def test_creep_rejects_degenerate_records():
@@ -204,10 +218,12 @@ def test_creep_rejects_degenerate_records():
 def hysteresis_records():
     true = pms.Preisach.gaussian(40, U_MIN, U_MAX, output_span=70.0, width=16.0, offset=2.0)
     fs = 2000.0
-    fit_e = signals.reversal_sequence(fs, signals.forc_levels(U_MIN, U_MAX, 30), u_min=U_MIN,
-                                      u_max=U_MAX)
-    val_e = signals.reversal_sequence(fs, signals.random_levels(U_MIN, U_MAX, 30, seed=5),
-                                      u_min=U_MIN, u_max=U_MAX)
+    fit_e = signals.reversal_sequence(
+        fs, signals.forc_levels(U_MIN, U_MAX, 30), u_min=U_MIN, u_max=U_MAX
+    )
+    val_e = signals.reversal_sequence(
+        fs, signals.random_levels(U_MIN, U_MAX, 30, seed=5), u_min=U_MIN, u_max=U_MAX
+    )
     rng = np.random.default_rng(11)
     out = []
     for e in (fit_e, val_e):
@@ -240,7 +256,6 @@ def test_preisach_smoothness_smooths_the_density(hysteresis_records):
 
     def roughness(H):
         w = np.asarray(H.weights)
-        i, j = np.tril_indices(w.shape[0], -1)
         return float(np.sum(np.diff(w, axis=0)[np.tril_indices(w.shape[0] - 1)] ** 2))
 
     assert roughness(smooth.hysteresis) < roughness(rough.hysteresis)
@@ -253,8 +268,7 @@ def test_preisach_rejects_degenerate_records(hysteresis_records):
     with pytest.raises(ValueError, match="constant"):
         preisach(np.full(u.size, 10.0), y, n=10, u_min=U_MIN, u_max=U_MAX)
     with pytest.raises(ValueError, match="less than half"):
-        preisach(np.linspace(0, 10, 1000), np.linspace(0, 1, 1000), n=10, u_min=U_MIN,
-                 u_max=U_MAX)
+        preisach(np.linspace(0, 10, 1000), np.linspace(0, 1, 1000), n=10, u_min=U_MIN, u_max=U_MAX)
     bad = y.copy()
     bad[7] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
