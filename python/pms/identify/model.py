@@ -298,18 +298,19 @@ def fit_recording(
         from pms.identify.preisach import quasi_static_output
 
         v, delay = quasi_static_output(y, fs, creep=c, dynamics=dyn)
-        shift = delay * fs
-        # Read v `delay` later; hand preisach() the already corrected output.
-        tk = np.arange(u.size) + shift
-        vs = np.interp(tk, np.arange(u.size), v)
+        idx = np.arange(u.size)
+
+        def at(o, m):  # v read `delay` later, on one experiment's samples
+            return np.interp(idx[o : o + m] + delay * fs, idx, v)
+
         return preisach(
             u[o_f : o_f + n_f],
-            vs[o_f : o_f + n_f],
+            at(o_f, n_f),
             n=n,
             u_min=plan.u_min,
             u_max=plan.u_max,
             smoothness=smoothness,
-            validation=(u[o_t : o_t + n_t], vs[o_t : o_t + n_t]),
+            validation=(u[o_t : o_t + n_t], at(o_t, n_t)),
         )
 
     def gamma(pf):

@@ -19,7 +19,11 @@ def identification_figure(ident, path) -> None:
     est = lf.validation if lf.validation is not None else lf.estimate
     f = np.geomspace(est.f.min(), est.f.max(), 600)
     hm = lf.response(f)
-    ax[0, 0].loglog(est.f, np.abs(est.H), ".", ms=3, label="measured (held-out multisine)")
+    ok = est.coherence >= 0.9
+    ax[0, 0].loglog(est.f[ok], np.abs(est.H[ok]), ".", ms=3, label="measured (held-out multisine)")
+    ax[0, 0].loglog(
+        est.f[~ok], np.abs(est.H[~ok]), "x", ms=3, color="0.6", label="measured, coherence < 0.9"
+    )
     ax[0, 0].loglog(f, np.abs(hm), "-", lw=1.2, label="model")
     ax[0, 0].set(
         xlabel="frequency (Hz)",
