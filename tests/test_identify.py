@@ -275,3 +275,13 @@ def test_preisach_rejects_degenerate_records(hysteresis_records):
         preisach(u, bad, n=10, u_min=U_MIN, u_max=U_MAX)
     with pytest.raises(ValueError, match="fs is needed"):
         preisach(u, y, n=10, u_min=U_MIN, u_max=U_MAX, creep=((1.0,), (0.9,)))
+
+
+def test_linear_rejects_an_output_that_does_not_respond(lti_record):
+    e, _ = lti_record
+    u = e.u[e.fit]
+    noise = np.random.default_rng(1).standard_normal(u.size)
+    with pytest.raises(ValueError, match="hardly responds"):
+        linear(u, noise, FS, period=1.0, validation=(u, noise[::-1].copy()))
+    with pytest.raises(ValueError, match="output y is constant"):
+        linear(u, np.zeros(u.size), FS, period=1.0)

@@ -29,6 +29,8 @@ def pair(u, y, *, min_len: int, what: str) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"{what}: u and y differ in length ({u.size} vs {y.size} samples)")
     if np.ptp(u) == 0.0:
         raise ValueError(f"{what}: the input u is constant, it excites nothing")
+    if np.ptp(y) == 0.0:
+        raise ValueError(f"{what}: the output y is constant, the sensor records nothing")
     return u, y
 
 

@@ -111,10 +111,12 @@ def frequency_response(
     """
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
-    if u.size < 2 * nperseg:
+    # Two segments at least remain after the trend removal (which costs one): coherence
+    # from a single segment is 1 whatever the data.
+    if u.size < 3 * nperseg:
         raise ValueError(
             f"linear: record too short for a frequency response: {u.size} samples, need at "
-            f"least {2 * nperseg} (two segments of {nperseg})"
+            f"least {3 * nperseg} (three segments of {nperseg})"
         )
     # Trend removal: the centred moving average keeps slow drift and drops the periodic part.
     h = nperseg // 2
@@ -278,12 +280,12 @@ def linear(
     else:
         nper = int(nperseg) if nperseg is not None else int(2 ** np.ceil(np.log2(fs)))
         periodic = False
-    u, y = _checks.pair(u, y, min_len=2 * nper, what="linear")
+    u, y = _checks.pair(u, y, min_len=3 * nper, what="linear")
     if validation is None:
         cut = (2 * u.size // 3 // nper) * nper if periodic else 2 * u.size // 3
         u, y, uv, yv = u[:cut], y[:cut], u[cut:], y[cut:]
     else:
-        uv, yv = _checks.pair(*validation, min_len=2 * nper, what="linear validation")
+        uv, yv = _checks.pair(*validation, min_len=3 * nper, what="linear validation")
     if creep is None:
         zeros, poles = (), ()
     else:
@@ -296,6 +298,12 @@ def linear(
         raise ValueError(
             f"linear: only {int(band.sum())} usable lines in [{lo:g}, {hi:g}] Hz, need 8; "
             "excite a wider band or record longer"
+        )
+    if np.median(fr.coherence[band]) < 0.5:
+        raise ValueError(
+            f"linear: y hardly responds to u (median coherence "
+            f"{np.median(fr.coherence[band]):.2f} in [{lo:g}, {hi:g}] Hz); check the wiring "
+            "or raise the excitation"
         )
     f = fr.f[band]
     H = fr.H[band]
