@@ -5,15 +5,24 @@ user-facing API and rad/s inside transfer functions.
 """
 
 from pms import _core
-from pms._core import SosFilter, StateSpaceFilter
+from pms._core import CompositeController, Plant, SosFilter, StateSpaceFilter, closed_loop
+from pms.discretize import discretize, feedforward_filters, group_delay_samples
 from pms.hysteresis import Preisach, PreisachInverse
+from pms.plant import PMSModel
 
 __version__ = _core.__version__
 
 __all__ = [
+    "CompositeController",
+    "PMSModel",
+    "Plant",
     "Preisach",
     "PreisachInverse",
     "SosFilter",
     "StateSpaceFilter",
     "__version__",
+    "closed_loop",
+    "discretize",
+    "feedforward_filters",
+    "group_delay_samples",
 ]
