@@ -188,10 +188,22 @@ def test_cli_identify_from_csv(tmp_path, capsys):
     model = csvio.load_model(out)
     assert model.mech_wn == pytest.approx(true.mech_wn, rel=0.01)
     assert (tmp_path / "model.png").stat().st_size > 10_000
-    # A record that is not the sequence is refused with the reason.
-    csvio.write_csv(data, {"u": u[::-1].copy(), "y": y})
-    with pytest.raises(ValueError, match="not the identification sequence"):
-        _cli(["identify", str(data), "--fs", str(fs), "--out", str(out)])
+    # Records that are not the sequence are refused with the reason.
+    short = tmp_path / "short.csv"
+    csvio.write_csv(short, {"u": u[:5000], "y": y[:5000]})
+    with pytest.raises(ValueError, match="record the input of `pms identify --write-input`"):
+        _cli(
+            [
+                "identify",
+                str(short),
+                "--fs",
+                str(fs),
+                "--u-min",
+                str(true.u_min),
+                "--u-max",
+                str(true.u_max),
+            ]
+        )
     bad = tmp_path / "bad.csv"
     bad.write_text("v,y\n1,2\n")
     with pytest.raises(ValueError, match="no column named 'u'"):

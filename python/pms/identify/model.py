@@ -34,6 +34,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.signal
 
 from pms.identify import _checks, signals
 from pms.identify.creep import CreepFit, creep
@@ -210,15 +211,15 @@ class Identification:
         return "\n".join(lines)
 
 
-def _noise_rms(y_per: np.ndarray, n_per: int) -> float:
-    """Noise from the spread of a periodic response about its period average."""
-    k = y_per.size // n_per
-    if k < 2:
+def _noise_rms(y_hold: np.ndarray, fs: float) -> float:
+    """Sensor noise from a held (static) output: the mean PSD well above the creep and the
+    dynamics' transients (Welch, median average against stray lines), as white noise."""
+    nper = min(4096, y_hold.size // 8)
+    if nper < 64:
         return float("nan")
-    Y = y_per[: k * n_per].reshape(k, n_per)
-    Y = Y - Y.mean(axis=1, keepdims=True)  # drop slow drift, period by period
-    r = Y - Y.mean(axis=0)
-    return float(np.sqrt(np.sum(r**2) / (r.size - n_per)))
+    f, P = scipy.signal.welch(y_hold, fs, nperseg=nper, average="median")
+    band = (f >= 0.05 * fs) & (f <= 0.45 * fs)
+    return float(np.sqrt(np.mean(P[band]) * fs / 2))
 
 
 def identify(
@@ -325,7 +326,9 @@ def fit_recording(
     c2 = cr(lin1)
     p2 = hyst(c2, lin1)
     lin2 = lin(gamma(p2), c2)
-    noise = _noise_rms(plan.part("multisine", y, "fit"), round(per * fs))
+    # The last third of the creep up-step is static: there the output is the sensor noise.
+    hold = plan.part("creep", y, "fit")
+    noise = _noise_rms(hold[2 * hold.size // 3 :], fs)
     model = model_cls(
         tau=lin2.tau,
         amp_wn=lin2.amp_wn,

@@ -31,7 +31,9 @@ def identification_figure(ident, path) -> None:
         title="linear dynamics (input: identified Γ output)",
     )
     ax[0, 0].legend(fontsize=8)
-    ax[0, 1].semilogx(est.f, np.degrees(np.unwrap(np.angle(est.H))), ".", ms=3, label="measured")
+    ph = np.degrees(np.unwrap(np.angle(est.H)))
+    ax[0, 1].semilogx(est.f[ok], ph[ok], ".", ms=3, label="measured")
+    ax[0, 1].semilogx(est.f[~ok], ph[~ok], "x", ms=3, color="0.6", label="coherence < 0.9")
     ax[0, 1].semilogx(f, np.degrees(np.unwrap(np.angle(hm))), "-", lw=1.2, label="model")
     ax[0, 1].set(xlabel="frequency (Hz)", ylabel="phase (deg)", title="phase (sampled, ZOH)")
     ax[0, 1].legend(fontsize=8)
@@ -46,8 +48,10 @@ def identification_figure(ident, path) -> None:
     ax[1, 0].set(xlabel="time after the step (s)", ylabel="y (µm)", title="creep step")
     ax[1, 0].legend(fontsize=8)
     u = plan.part("triangles", plan.u)
-    ax[1, 1].plot(u, plan.part("triangles", ident.y), "-", lw=0.8, label="measured")
-    ax[1, 1].plot(u, plan.part("triangles", ident.y_model), "--", lw=0.8, label="model")
+    ax[1, 1].plot(
+        u, plan.part("triangles", ident.y), "-", lw=2.0, color="C0", alpha=0.5, label="measured"
+    )
+    ax[1, 1].plot(u, plan.part("triangles", ident.y_model), "--", lw=0.8, color="k", label="model")
     ax[1, 1].set(
         xlabel="u (V)",
         ylabel="y (µm)",
