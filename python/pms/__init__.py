@@ -8,6 +8,7 @@ from pms import _core
 from pms._core import CompositeController, Plant, SosFilter, StateSpaceFilter, closed_loop
 from pms.discretize import discretize, feedforward_filters, group_delay_samples
 from pms.hysteresis import Preisach, PreisachInverse
+from pms.identify import identify_model
 from pms.plant import PMSModel
 
 __version__ = _core.__version__
@@ -25,4 +26,5 @@ __all__ = [
     "discretize",
     "feedforward_filters",
     "group_delay_samples",
+    "identify_model",
 ]

@@ -45,7 +45,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    from pms.identify import csvio
+    from pms.identify import _checks, csvio, signals
     from pms.identify.model import fit_recording, identification_plan
     from pms.identify.plots import identification_figure
 
@@ -77,6 +77,8 @@ def run(args) -> int:
             )
     u_min = float(np.min(u)) if args.u_min is None else args.u_min
     u_max = float(np.max(u)) if args.u_max is None else args.u_max
+    signals.check_range(u_min, u_max)
+    _checks.in_range(f"{args.data}: u", u, u_min, u_max)
     plan = identification_plan(args.fs, u_min=u_min, u_max=u_max)
     if u.size != plan.u.size:
         raise ValueError(
