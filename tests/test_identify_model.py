@@ -78,6 +78,16 @@ def test_frequency_response_within_3_percent_up_to_1khz(bench):
     assert ident.creep.validation_error < 1e-3
 
 
+def test_the_pass_through_the_identified_hysteresis_removes_the_minor_loop_bias(bench):
+    """From u, the small-signal response is that of Γ's minor loops (low gain, extra lag);
+    with Γ̂(u) as the input the fit is unbiased (model.py explains)."""
+    true, ident, _ = bench
+    assert abs(ident.linear_from_u.tau / true.tau - 1.0) > 0.2
+    assert ident.linear_from_u.gain < 0.8
+    assert ident.linear.tau == pytest.approx(true.tau, rel=0.03)
+    assert ident.linear.gain == pytest.approx(1.0, abs=0.02)
+
+
 def test_hysteresis_within_1_percent_on_a_new_input(bench):
     """End to end: the identified model against the true bench on reversals never played."""
     true, ident, _ = bench

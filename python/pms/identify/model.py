@@ -15,7 +15,7 @@ divided out and the dynamic delay removed; then the linear fit is repeated with 
 *identified hysteresis output* Γ̂(u) as its input. That second pass matters: on a Preisach plant
 the small-signal response from u is the response of Γ's minor loops, whose best linear
 approximation has a gain far below the mean slope and a phase lag of its own, which biases
-τ by a factor of about three (measured: tests/test_identify.py). With Γ̂(u) as input the
+τ by a factor of about three (tests/test_identify_model.py checks both passes). With Γ̂(u) as input the
 relation is linear and the fit unbiased, up to the error of Γ̂ itself. The sequence is
 
     linear(u) → creep → Γ̂₁ → linear(Γ̂₁(u)) → creep → Γ̂₂ → linear(Γ̂₂(u)),
@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.signal
@@ -170,7 +170,6 @@ class Identification:
     model_error: float  # end-to-end NRMSE on the held-out triangles
     y_model: np.ndarray
     compute_time: float
-    extra: dict = field(default_factory=dict)
 
     def summary(self) -> str:
         m, lf, cf, pf = self.model, self.linear, self.creep, self.preisach
