@@ -216,6 +216,8 @@ def test_cli_identify_from_csv(tmp_path, capsys):
         )
     with pytest.raises(ValueError, match="outside the input range"):
         _cli(["identify", str(short), "--fs", str(fs), "--u-min", "0", "--u-max", "100"])
+    with pytest.raises(ValueError, match="no such file"):
+        _cli(["identify", str(tmp_path / "missing.csv"), "--fs", str(fs)])
     bad = tmp_path / "bad.csv"
     bad.write_text("v,y\n1,2\n")
     with pytest.raises(ValueError, match="no column named 'u'"):

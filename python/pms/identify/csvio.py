@@ -41,6 +41,8 @@ VERSION = 1
 def read_csv(path) -> dict[str, np.ndarray]:
     """Columns of a CSV with a header line, as float arrays; ``u`` and ``y`` must be present."""
     path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
     with path.open() as fh:
         lines = []
         for raw in fh:  # the header and one data line are enough to check the layout
