@@ -34,6 +34,7 @@ def test_signals_stay_in_range_and_start_at_u_min(lo, width, seed):
     exps = [
         signals.creep_step(fs, u_min=lo, u_max=hi, hold=2.0, hold_back=1.0),
         signals.multisine(fs, u_min=lo, u_max=hi, f_max=500.0, periods=2, seed=seed),
+        signals.chirp(fs, u_min=lo, u_max=hi, f1=500.0, sweep=0.5, repeats=2),
         signals.reversal_sequence(fs, signals.forc_levels(lo, hi, 5), u_min=lo, u_max=hi),
         signals.reversal_sequence(fs, signals.random_levels(lo, hi, 8, seed), u_min=lo, u_max=hi),
         signals.reversal_sequence(fs, signals.decaying_levels(lo, hi, 4), u_min=lo, u_max=hi),
@@ -127,6 +128,25 @@ def test_linear_recovers_a_known_lti_system(lti_record):
         [TRUE_EV[k] for k in ("tau", "amp_wn", "amp_zeta", "mech_wn", "mech_zeta", "gain")]
     )
     np.testing.assert_allclose(fit.response(f), ev_response(x, f, FS), rtol=0.01)
+
+
+def test_linear_from_a_chirp_with_welch_segments():
+    e = signals.chirp(FS, u_min=U_MIN, u_max=U_MAX, f0=5.0, f1=3000.0, sweep=2.0, repeats=8)
+    y = _scipy_ev_output(e.u, FS, TRUE_EV) + 0.01 * np.random.default_rng(4).standard_normal(
+        e.u.size
+    )
+    fit = linear(
+        e.u[e.fit],
+        y[e.fit],
+        FS,
+        nperseg=8192,
+        f_min=20.0,
+        f_max=2000.0,
+        validation=(e.u[e.validate], y[e.validate]),
+    )
+    assert fit.mech_wn == pytest.approx(TRUE_EV["mech_wn"], rel=0.01)
+    assert fit.tau == pytest.approx(TRUE_EV["tau"], rel=0.03)
+    assert fit.validation_error < 0.03
 
 
 def test_ev_response_matches_scipy_freqz():

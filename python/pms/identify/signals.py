@@ -29,6 +29,7 @@ import numpy as np
 __all__ = [
     "Experiment",
     "check_range",
+    "chirp",
     "creep_step",
     "decaying_levels",
     "forc_levels",
@@ -215,6 +216,62 @@ def multisine(
         fit=slice(a, b),
         validate=slice(b + n_per, u.size),
         info={"period": n_per / fs, "freqs": k / period, "u_op": u_op, "amplitude": amplitude},
+    )
+
+
+def chirp(
+    fs: float,
+    *,
+    u_min: float,
+    u_max: float,
+    u_op: float | None = None,
+    amplitude: float | None = None,
+    f0: float = 5.0,
+    f1: float = 3000.0,
+    sweep: float = 4.0,
+    repeats: int = 6,
+    ramp: float = 0.5,
+    u_start: float | None = None,
+) -> Experiment:
+    """Repeated logarithmic sine sweeps f0 → f1 Hz of ``sweep`` s about ``u_op`` (the
+    non-periodic alternative to :func:`multisine`; fit with Welch segments, see
+    :func:`pms.identify.linear`). Defaults as for :func:`multisine`; the sweeps are back to
+    back, so the record is stationary enough for Welch averaging. ``fit`` is the first half
+    of the sweeps, ``validate`` the second. Bench time ``ramp + repeats · sweep`` s.
+    """
+    import scipy.signal
+
+    fs = _check_fs(fs)
+    check_range(u_min, u_max)
+    span = u_max - u_min
+    u_op = _check_level("u_op", u_min + 0.5 * span if u_op is None else u_op, u_min, u_max)
+    amplitude = 0.05 * span if amplitude is None else float(amplitude)
+    if not (amplitude > 0 and u_min <= u_op - amplitude and u_op + amplitude <= u_max):
+        raise ValueError(
+            f"chirp u_op ± amplitude = {u_op} ± {amplitude} V leaves [{u_min}, {u_max}] V"
+        )
+    if not (0 < f0 < f1 < 0.5 * fs) or repeats < 2 or sweep <= 0:
+        raise ValueError("chirp needs 0 < f0 < f1 < fs/2, a positive sweep and 2+ repeats")
+    u_start = _check_level("u_start", u_min if u_start is None else u_start, u_min, u_max)
+    n_sw = round(sweep * fs)
+    t = np.arange(n_sw) / fs
+    one = amplitude * scipy.signal.chirp(t, f0, sweep, f1, method="logarithmic", phi=-90.0)
+    n_ramp = max(1, round(ramp * fs))
+    u = np.concatenate(
+        [
+            [u_start],
+            _cosine_move(u_start, u_op, n_ramp - 1) if n_ramp > 1 else [],
+            u_op + np.tile(one, repeats),
+        ]
+    )
+    mid = n_ramp + (repeats // 2) * n_sw
+    return Experiment(
+        "chirp",
+        u,
+        fs,
+        fit=slice(n_ramp, mid),
+        validate=slice(mid, u.size),
+        info={"f0": f0, "f1": f1, "sweep": sweep, "u_op": u_op, "amplitude": amplitude},
     )
 
 
