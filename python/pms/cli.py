@@ -11,7 +11,10 @@ import importlib
 import sys
 
 # (command, module that provides add_parser/run)
-_COMMANDS: tuple[tuple[str, str], ...] = (("figures", "pms.plots"),)
+_COMMANDS: tuple[tuple[str, str], ...] = (
+    ("figures", "pms.plots"),
+    ("identify", "pms.identify.cli"),
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
