@@ -75,10 +75,20 @@ impl core::fmt::Display for PreisachError {
 }
 
 /// Staircase capacity that makes the step mode exact for ever: at most `n + 1` distinct maxima
-/// and `n` minima matter on the grid, plus the sentinel.
+/// and `n` minima matter on the grid, plus the sentinel. In linear mode extrema inside one cell
+/// are distinct too, so small grids get at least [`MIN_CAPACITY`] entries: a merge (the only
+/// approximation of the linear mode) then needs more than 30 nested reversals.
 pub const fn default_capacity(n: usize) -> usize {
-    2 * n + 4
+    let grid = 2 * n + 4;
+    if grid < MIN_CAPACITY {
+        MIN_CAPACITY
+    } else {
+        grid
+    }
 }
+
+/// Smallest default staircase capacity (64 extrema, 1 KiB of state).
+pub const MIN_CAPACITY: usize = 64;
 
 #[cfg(feature = "alloc")]
 mod owned {
