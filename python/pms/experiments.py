@@ -1,0 +1,471 @@
+"""The paper's experiments (§5.3) on a simulated bench, and ``reproduce()``: the whole paper.
+
+Scenarios (reference r in µm; the error is e = F r − y, scored by its RMS over the settled
+second half of the run, with the bench's LVDT noise on the measurement):
+
+- ``square20``: a 20 Hz square between 20 and 60 µm (through F), starting on the low level;
+- ``sine600``: a 600 Hz sine of 10 µm amplitude about 40 µm. The run starts with a smooth
+  lead-in (the offset rises to 40 µm along a raised cosine in 10 ms, then the sine fades in
+  over 10 ms) so that the start-up does not ask the amplifier for a 40 µm step through a
+  900 Hz pre-filter; the scored second half is the pure sine.
+
+The bench is not the design model: ``default_bench()`` is the paper's plant with a few per cent
+moved on every part (documented there) and its own noise seed. ``reproduce()`` identifies the
+bench (``pms.identify.identify_model``) when that part is available, else (or with
+``identify=False``) designs on the nominal paper model; either way the design never sees the
+bench's true parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pms.composite import (
+    ClosedLoopResult,
+    CompositeController,
+    choose_prefilter_hz,
+    design_composite,
+    design_pid_notch,
+    simulate_closed_loop,
+)
+
+__all__ = [
+    "BENCH_PERTURBATION",
+    "CONTROLLERS",
+    "PAPER_RMS_UM",
+    "SCENARIOS",
+    "Report",
+    "Scenario",
+    "default_bench",
+    "reproduce",
+    "score",
+]
+
+#: The paper's reported RMS errors for its composite controller (µm).
+PAPER_RMS_UM = {"square20": 0.19, "sine600": 0.78}
+
+#: Controllers compared, in table order.
+CONTROLLERS = (
+    "feedforward",
+    "feedback",
+    "pid_notch",
+    "composite",
+    "composite_inner",
+    "composite_ref",
+)
+
+
+def _raised_cosine(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    """0 before t0, 1 after t1, a half cosine in between (C¹-smooth)."""
+    x = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+    return 0.5 - 0.5 * np.cos(np.pi * x)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A reference experiment: its signal, length, pre-filter and scoring."""
+
+    name: str
+    reference_hz: float
+    duration_s: float
+    prefilter_hz: float
+    amplitude_um: float
+    description: str
+
+    def reference(self, fs: float, duration_s: float | None = None) -> np.ndarray:
+        """The reference r (µm) sampled at fs over the run (or ``duration_s``)."""
+        T = self.duration_s if duration_s is None else float(duration_s)
+        if not (T > 0 and np.isfinite(T)):
+            raise ValueError(f"duration must be positive, got {T}")
+        t = np.arange(round(T * fs)) / fs
+        if self.name == "square20":
+            # low for the first half period, then alternate
+            phase = np.floor(2 * self.reference_hz * t).astype(int) % 2
+            return np.where(phase == 0, 20.0, 60.0)
+        if self.name == "sine600":
+            offset = 40.0 * _raised_cosine(t, 0.0, 0.010)
+            fade = _raised_cosine(t, 0.010, 0.020)
+            return offset + self.amplitude_um * fade * np.sin(2 * np.pi * self.reference_hz * t)
+        raise ValueError(f"unknown scenario {self.name!r}")
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "square20": Scenario(
+        name="square20",
+        reference_hz=20.0,
+        duration_s=0.5,
+        prefilter_hz=250.0,
+        amplitude_um=20.0,
+        description="20 Hz square between 20 and 60 µm through F (250 Hz pre-filter)",
+    ),
+    "sine600": Scenario(
+        name="sine600",
+        reference_hz=600.0,
+        duration_s=0.1,
+        prefilter_hz=choose_prefilter_hz(600.0),
+        amplitude_um=10.0,
+        description="600 Hz sine, 10 µm about 40 µm (smooth 20 ms lead-in)",
+    ),
+}
+
+#: How ``default_bench`` moves the paper's plant away from the design model (relative changes).
+BENCH_PERTURBATION = {
+    "tau": +0.04,  # electrical time constant +4 %
+    "amp_wn": +0.03,  # amplifier natural frequency +3 %
+    "mech_wn": -0.02,  # mechanical resonance −2 % (789 → 773 Hz)
+    "mech_zeta": +0.10,  # its damping +10 %
+    "creep_poles": +0.05,  # creep poles +5 % ...
+    "creep_gap": +0.10,  # ... and each zero−pole gap +10 % (≈ 1 % more creep)
+    "density_tilt": 0.03,  # Preisach weights × (1 + 0.03 x), x ∈ [−1, 1] along the diagonal
+}
+
+
+def _tilted(hysteresis: Any, tilt: float) -> Any:
+    """A Preisach model whose density is tilted by ±tilt along the diagonal (α+β)/2."""
+    from pms import Preisach
+
+    w = np.array(hysteresis.weights, dtype=float)
+    n = w.shape[0]
+    i, j = np.indices(w.shape)
+    x = (i + j + 1) / (2 * n - 1) * 2 - 1  # −1 at the bottom of the grid, +1 at the top
+    w = np.tril(w * (1 + tilt * x))
+    return Preisach(
+        w,
+        hysteresis.u_min,
+        hysteresis.u_max,
+        offset=hysteresis.offset,
+        interpolation=hysteresis.interpolation,
+    )
+
+
+def default_bench(base: Any | None = None) -> Any:
+    """The simulated bench: the paper's plant (or ``base``) moved by ``BENCH_PERTURBATION``."""
+    from pms import PMSModel
+
+    m = PMSModel.paper() if base is None else base
+    p = BENCH_PERTURBATION
+    zeros = np.asarray(m.creep_zeros, dtype=float)
+    poles = np.asarray(m.creep_poles, dtype=float)
+    new_poles = poles * (1 + p["creep_poles"])
+    new_zeros = new_poles + (zeros - poles) * (1 + p["creep_gap"])
+    return dataclasses.replace(
+        m,
+        tau=m.tau * (1 + p["tau"]),
+        amp_wn=m.amp_wn * (1 + p["amp_wn"]),
+        mech_wn=m.mech_wn * (1 + p["mech_wn"]),
+        mech_zeta=m.mech_zeta * (1 + p["mech_zeta"]),
+        creep_zeros=type(m.creep_zeros)(float(z) for z in new_zeros)
+        if isinstance(m.creep_zeros, tuple)
+        else new_zeros,
+        creep_poles=type(m.creep_poles)(float(q) for q in new_poles)
+        if isinstance(m.creep_poles, tuple)
+        else new_poles,
+        hysteresis=_tilted(m.hysteresis, p["density_tilt"]),
+    )
+
+
+def score(result: ClosedLoopResult, scenario: str) -> dict[str, Any]:
+    """A table row: RMS and peak of e, and the reference amplitude, over the settled half."""
+    k = result.settled()
+    e = result.e[k]
+    rf = result.r_f[k]
+    return {
+        "scenario": scenario,
+        "controller": result.controller,
+        "rms_um": float(np.sqrt(np.mean(e**2))),
+        "peak_um": float(np.max(np.abs(e))),
+        "amplitude_um": float(0.5 * (rf.max() - rf.min())),
+        "u_min_V": float(result.u.min()),
+        "u_max_V": float(result.u.max()),
+        "fault": bool(result.fault),
+    }
+
+
+@dataclass
+class Report:
+    """What ``reproduce`` returns (and ``pms.report.write_report`` writes)."""
+
+    rows: list[dict[str, Any]]
+    designs: dict[str, dict[str, Any]]
+    bench: dict[str, Any]
+    design_model: str
+    fs: float
+    seed: int
+    method: str
+    paper_rms_um: dict[str, float]
+    eq27: Any = None
+    notes: list[str] = field(default_factory=list)
+    figures: dict[str, str] = field(default_factory=dict)
+    elapsed_s: float = 0.0
+    results: dict[tuple[str, str], ClosedLoopResult] = field(default_factory=dict, repr=False)
+
+    def row(self, scenario: str, controller: str) -> dict[str, Any]:
+        for r in self.rows:
+            if r["scenario"] == scenario and r["controller"] == controller:
+                return r
+        raise KeyError((scenario, controller))
+
+    def best_composite(self, scenario: str) -> dict[str, Any]:
+        rows = [
+            r
+            for r in self.rows
+            if r["scenario"] == scenario and r["controller"].startswith("composite")
+        ]
+        return min(rows, key=lambda r: r["rms_um"])
+
+
+def _design_model(bench: Any, fs: float, seed: int, identify: bool | None, say) -> tuple[Any, str]:
+    """The model the controllers are designed on: identified from the bench, or nominal."""
+    from pms import PMSModel
+
+    if identify is False:
+        return PMSModel.paper(), "nominal paper model (identification switched off)"
+    try:
+        from pms.identify import identify_model
+    except ImportError:
+        if identify:
+            raise
+        return PMSModel.paper(), "nominal paper model (pms.identify not available)"
+    calls = [0]
+
+    def run(u: np.ndarray) -> np.ndarray:
+        # Each experiment sees fresh sensor noise, as on a real bench.
+        calls[0] += 1
+        return bench.simulate(
+            np.asarray(u, dtype=float), fs, noise=True, seed=seed + 1000 + calls[0]
+        )
+
+    say("identifying the bench ...")
+    model = identify_model(run, fs, u_min=float(bench.u_min), u_max=float(bench.u_max))
+    return model, "identified from the bench (pms.identify.identify_model)"
+
+
+def _bench_summary(bench: Any, perturbed: bool) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "tau_s": float(bench.tau),
+        "amp_wn_rad_s": float(bench.amp_wn),
+        "amp_zeta": float(bench.amp_zeta),
+        "mech_wn_rad_s": float(bench.mech_wn),
+        "mech_zeta": float(bench.mech_zeta),
+        "gain": float(bench.gain),
+        "creep_zeros": [float(z) for z in bench.creep_zeros],
+        "creep_poles": [float(p) for p in bench.creep_poles],
+        "u_min_V": float(bench.u_min),
+        "u_max_V": float(bench.u_max),
+        "noise_rms_um": float(bench.noise_rms),
+    }
+    if perturbed:
+        out["perturbation"] = dict(BENCH_PERTURBATION)
+    return out
+
+
+def _to_jsonable(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {k: _to_jsonable(v) for k, v in dataclasses.asdict(obj).items()}
+    if isinstance(obj, dict):
+        return {str(k): _to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float | int | str | bool) or obj is None:
+        return obj
+    return repr(obj)
+
+
+def reproduce(
+    bench: Any | None = None,
+    *,
+    fs: float = 20000.0,
+    seed: int = 0,
+    out: str | Path | None = None,
+    method: str = "dk",
+    identify: bool | None = None,
+    duration_scale: float = 1.0,
+    figures: bool = True,
+    progress: Callable[[str], None] | None = None,
+    synthesis_options: dict[str, Any] | None = None,
+) -> Report:
+    """Run the paper's experiments on ``bench`` (default: ``default_bench()``).
+
+    identify: True — design on ``identify_model`` of the bench; False — design on the nominal
+        paper model; None (default) — identify when ``pms.identify`` is available.
+    method: the feedback synthesis ("dk" = D-K iteration, the paper; "mixsyn" = one H∞
+        mixed-sensitivity solve, faster).
+    duration_scale: shortens (or lengthens) every run, e.g. for a quick check.
+    out: a directory to write report.json, report.md and the figures into.
+    progress: called with a short message at each stage (the CLI prints them).
+    """
+    t_start = time.perf_counter()
+    say = progress if progress is not None else (lambda msg: None)
+    if not (duration_scale > 0 and np.isfinite(duration_scale)):
+        raise ValueError(f"duration_scale must be positive, got {duration_scale}")
+    perturbed = bench is None
+    if bench is None:
+        bench = default_bench()
+    model, model_note = _design_model(bench, fs, seed, identify, say)
+    syn_opts = dict(synthesis_options or {})
+
+    # One synthesis per distinct weight set, shared by every controller that uses it.
+    feedback_cache: dict[float | None, Any] = {}
+    ff_cache: dict[float, tuple[Any, Any]] = {}
+
+    def hinf(reference_hz: float | None) -> Any:
+        if reference_hz not in feedback_cache:
+            what = (
+                "paper weights" if reference_hz is None else f"reference-aware, {reference_hz:g} Hz"
+            )
+            say(f"designing the H∞ feedback ({method}, {what}) ...")
+            from pms import synthesis
+
+            feedback_cache[reference_hz] = synthesis.design_feedback(
+                model, method=method, reference_hz=reference_hz, **syn_opts
+            )
+        return feedback_cache[reference_hz]
+
+    def ff(corner: float) -> tuple[Any, Any]:
+        if corner not in ff_cache:
+            from pms import discretize
+
+            ff_cache[corner] = discretize.feedforward_filters(model.G(), fs, prefilter_hz=corner)
+        return ff_cache[corner]
+
+    say("tuning the PID + notch baseline ...")
+    pid = design_pid_notch(model, fs)
+
+    rows: list[dict[str, Any]] = []
+    designs: dict[str, dict[str, Any]] = {}
+    results: dict[tuple[str, str], ClosedLoopResult] = {}
+    sens: dict[str, CompositeController] = {}  # for the sensitivity figure
+    for sc in SCENARIOS.values():
+        corner = sc.prefilter_hz
+        r = sc.reference(fs, sc.duration_s * duration_scale)
+        common = {"prefilter_hz": corner, "feedforward_design": ff(corner)}
+        for name in CONTROLLERS:
+            ctrl = _make_controller(name, model, fs, sc, common, hinf, pid)
+            say(f"running {sc.name} with {name} ...")
+            res = simulate_closed_loop(bench, ctrl, r, fs, noise=True, seed=seed)
+            results[(sc.name, name)] = res
+            rows.append(score(res, sc.name))
+            summary = ctrl.summary()
+            summary["F_gain_at_scenario"] = float(ctrl.prefilter_gain(sc.reference_hz)[0])
+            designs[f"{sc.name}/{name}"] = summary
+            if name in ("composite", "pid_notch") and sc.name == "sine600":
+                sens["paper weights (H∞)" if name == "composite" else name] = ctrl
+            if name == "composite_ref":
+                sens[f"reference-aware, {sc.reference_hz:g} Hz"] = ctrl
+
+    eq27 = None
+    try:
+        from pms import synthesis
+
+        say("checking the paper's printed controller (eq. 27) ...")
+        eq27 = _to_jsonable(synthesis.paper_eq27_check(model))
+    except (ImportError, AttributeError):
+        eq27 = None
+
+    report = Report(
+        rows=rows,
+        designs=designs,
+        bench=_bench_summary(bench, perturbed),
+        design_model=model_note,
+        fs=float(fs),
+        seed=int(seed),
+        method=method,
+        paper_rms_um=dict(PAPER_RMS_UM),
+        eq27=eq27,
+        notes=_notes(designs),
+        results=results,
+    )
+    report.designs["_design_model"] = {"pid_notch": dataclasses.asdict(pid)}
+    if out is not None:
+        from pms.report import write_report
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        if figures:
+            from pms.report_plots import write_figures
+
+            say("drawing the figures ...")
+            report.figures = write_figures(report, model, out, sens)
+        report.elapsed_s = time.perf_counter() - t_start
+        write_report(report, out)
+    report.elapsed_s = time.perf_counter() - t_start
+    return report
+
+
+def _make_controller(
+    name: str,
+    model: Any,
+    fs: float,
+    sc: Scenario,
+    common: dict[str, Any],
+    hinf: Callable[[float | None], Any],
+    pid: Any,
+) -> CompositeController:
+    """The controller ``name`` of the comparison, from the shared designs."""
+    if name == "feedforward":
+        ctrl = design_composite(model, fs, feedback=None, **common)
+    elif name == "feedback":
+        ctrl = design_composite(model, fs, feedforward=False, feedback_design=hinf(None), **common)
+    elif name == "pid_notch":
+        ctrl = design_composite(
+            model, fs, feedforward=False, feedback="pid_notch", feedback_design=pid, **common
+        )
+    elif name == "composite":
+        ctrl = design_composite(model, fs, feedback_design=hinf(None), **common)
+    elif name == "composite_inner":
+        ctrl = design_composite(model, fs, variant="inner", feedback_design=hinf(None), **common)
+    elif name == "composite_ref":
+        ctrl = design_composite(
+            model,
+            fs,
+            reference_hz=sc.reference_hz,
+            feedback_design=hinf(sc.reference_hz),
+            **common,
+        )
+    else:
+        raise ValueError(f"unknown controller {name!r}")
+    ctrl.name = name
+    return ctrl
+
+
+def _notes(designs: dict[str, dict[str, Any]]) -> list[str]:
+    """What the table means, and what we corrected in the paper."""
+    s600_paper = designs.get("sine600/composite", {}).get("S_600Hz")
+    s600_ref = designs.get("sine600/composite_ref", {}).get("S_600Hz")
+    notes = []
+    if s600_paper is not None and s600_ref is not None:
+        notes.append(
+            f"With the paper's weights (eqs. 25–26) |S(j2π·600 Hz)| = {s600_paper:.2f}: above 600 "
+            "Hz-ish the feedback amplifies whatever the feed-forward gets wrong. The reference-"
+            f"aware weight (a lightly damped resonant term at the reference) gives {s600_ref:.3f}."
+        )
+    notes += [
+        "Eq. (2): ξ_n1 = (1/(2R_V))·√(L_V/C_V); the paper prints √(L_V C_V).",
+        (
+            "Eqs. (11)–(12): ω_n2 = √((K_f + K_p/N²)/M) and 2ξ_n2ω_n2 = (C_f + C_p/N²)/M; the paper "
+            "swaps stiffness and damping."
+        ),
+        (
+            "Eq. (27) is not a usable controller for this plant with y in µm (the loop is unstable); "
+            "read with y in metres it is stable but with a gain margin near 1.1 and almost no gain "
+            "at 20 Hz. We design our own K with the paper's weights instead."
+        ),
+        (
+            "The exact discrete inverse of the sampled plant is unstable (sampling zeros outside the "
+            "unit circle); the feed-forward uses a ZPETC-like inverse, and F is what the sampled "
+            "plant in series with that inverse really produces, so e = F r − y measures the truth."
+        ),
+        "The bench is not the design model: see the bench section for what differs.",
+    ]
+    return notes

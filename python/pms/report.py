@@ -1,0 +1,218 @@
+"""Writing the reproduction report: ``report.json`` (the rows and designs) and ``report.md``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+__all__ = ["format_table", "report_dict", "report_markdown", "write_report"]
+
+
+def _fmt(x: Any, nd: int = 3) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float):
+        if x != 0 and (abs(x) < 1e-3 or abs(x) >= 1e5):
+            return f"{x:.3g}"
+        return f"{x:.{nd}f}"
+    return str(x)
+
+
+def format_table(report: Any) -> str:
+    """The RMS table as fixed-width text (what the CLI prints), the paper's numbers beside."""
+    head = (
+        f"{'scenario':<10} {'controller':<16} {'RMS e (µm)':>11} {'peak |e| (µm)':>14} "
+        f"{'ampl. (µm)':>11} {'paper (µm)':>11}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in report.rows:
+        paper = report.paper_rms_um.get(r["scenario"]) if r["controller"] == "composite" else None
+        lines.append(
+            f"{r['scenario']:<10} {r['controller']:<16} {r['rms_um']:>11.3f} "
+            f"{r['peak_um']:>14.3f} {r['amplitude_um']:>11.2f} "
+            f"{(f'{paper:.2f}' if paper is not None else ''):>11}"
+        )
+    lines.append("")
+    for sc, paper in report.paper_rms_um.items():
+        try:
+            best = report.best_composite(sc)
+        except ValueError:
+            continue
+        lines.append(
+            f"{sc}: best composite = {best['controller']} {best['rms_um']:.3f} µm RMS "
+            f"(paper: {paper:.2f} µm)"
+        )
+    return "\n".join(lines)
+
+
+def report_dict(report: Any) -> dict[str, Any]:
+    """The JSON document: rows first, then everything needed to read them."""
+    from pms.experiments import _to_jsonable
+
+    best = {}
+    for sc in report.paper_rms_um:
+        try:
+            best[sc] = report.best_composite(sc)["controller"]
+        except ValueError:
+            pass
+    return _to_jsonable(
+        {
+            "rows": report.rows,
+            "paper_rms_um": report.paper_rms_um,
+            "best_composite": best,
+            "fs_hz": report.fs,
+            "seed": report.seed,
+            "method": report.method,
+            "design_model": report.design_model,
+            "bench": report.bench,
+            "designs": report.designs,
+            "eq27": report.eq27,
+            "notes": report.notes,
+            "figures": report.figures,
+            "elapsed_s": report.elapsed_s,
+        }
+    )
+
+
+def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return out
+
+
+def _eq27_lines(eq27: Any) -> list[str]:
+    if eq27 is None:
+        return ["(the eq. 27 cross-check is not available in this build)"]
+    if isinstance(eq27, dict):
+        lines = []
+        for key, val in eq27.items():
+            if isinstance(val, dict):
+                lines.append(
+                    f"- **{key}**: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in val.items())
+                )
+            else:
+                lines.append(f"- **{key}**: {_fmt(val)}")
+        return lines
+    return [f"    {eq27}"]
+
+
+def report_markdown(report: Any) -> str:
+    """report.md: the table, the designs' |S|, the eq. 27 check, the bench and the notes."""
+    L: list[str] = ["# pms reproduce — paper §5.3 on a simulated bench", ""]
+    L += [
+        (
+            f"Control rate {report.fs:g} Hz, seed {report.seed}, feedback synthesis `{report.method}`. "
+            f"Design model: {report.design_model}. Run time {report.elapsed_s:.1f} s."
+        ),
+        "",
+        "## Tracking error (RMS of e = F r − y over the settled second half, LVDT noise on)",
+        "",
+    ]
+    rows = []
+    for r in report.rows:
+        paper = report.paper_rms_um.get(r["scenario"]) if r["controller"] == "composite" else None
+        rows.append(
+            [
+                r["scenario"],
+                r["controller"],
+                _fmt(r["rms_um"]),
+                _fmt(r["peak_um"]),
+                _fmt(r["amplitude_um"], 2),
+                f"{r['u_min_V']:.1f} … {r['u_max_V']:.1f}",
+                _fmt(paper, 2) if paper is not None else "",
+            ]
+        )
+    L += _md_table(
+        [
+            "scenario",
+            "controller",
+            "RMS e (µm)",
+            "peak abs(e) (µm)",
+            "amplitude (µm)",
+            "u (V)",
+            "paper (µm)",
+        ],
+        rows,
+    )
+    L.append("")
+    for sc, paper in report.paper_rms_um.items():
+        try:
+            best = report.best_composite(sc)
+        except ValueError:
+            continue
+        L.append(
+            f"- **{sc}**: best composite `{best['controller']}` {best['rms_um']:.3f} µm RMS; "
+            f"the paper reports {paper:.2f} µm."
+        )
+    L += ["", "## Designs: sensitivity of the feedback and the pre-filter", ""]
+    drows = []
+    for key, d in report.designs.items():
+        if key.startswith("_"):
+            continue
+        drows.append(
+            [
+                key,
+                _fmt(d.get("S_20Hz")),
+                _fmt(d.get("S_600Hz")),
+                _fmt(d.get("F_gain_at_scenario")),
+                _fmt(d.get("prefilter_hz"), 0),
+                _fmt(d.get("gamma")),
+                _fmt(d.get("mu_peak")),
+                str(d.get("preview_samples", "")),
+            ]
+        )
+    L += _md_table(
+        [
+            "scenario/controller",
+            "abs S(20 Hz)",
+            "abs S(600 Hz)",
+            "abs F(f_ref)",
+            "F corner (Hz)",
+            "γ",
+            "µ peak",
+            "preview (samples)",
+        ],
+        drows,
+    )
+    L += [
+        "",
+        (
+            "|S| = |1/(1 + k_h G K)| on the design model (1 without feedback). With the paper's weights "
+            "|S| exceeds 1 near 600 Hz, so that feedback amplifies the feed-forward error there; the "
+            "reference-aware design (`composite_ref`) puts a resonant term at the reference frequency "
+            "into the sensitivity weight."
+        ),
+        "",
+        "## The paper's printed controller, eq. (27)",
+        "",
+    ]
+    L += _eq27_lines(report.eq27)
+    L += ["", "## The bench", ""]
+    L.append(
+        "The controllers never see these parameters: the bench is the paper's plant with the "
+        "changes below, and its LVDT noise is drawn from its own seed."
+    )
+    L.append("")
+    for k, v in report.bench.items():
+        L.append(f"- {k}: {_fmt(v) if not isinstance(v, list | dict) else v}")
+    L += ["", "## Notes: what we corrected in the paper", ""]
+    L += [f"- {n}" for n in report.notes]
+    if report.figures:
+        L += ["", "## Figures", ""]
+        for name, path in report.figures.items():
+            L += [f"### {name}", "", f"![{name}]({Path(path).name})", ""]
+    return "\n".join(L) + "\n"
+
+
+def write_report(report: Any, out: str | Path) -> dict[str, Path]:
+    """Write report.json and report.md into ``out``; return their paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    pj = out / "report.json"
+    pm = out / "report.md"
+    pj.write_text(json.dumps(report_dict(report), indent=2, ensure_ascii=False) + "\n")
+    pm.write_text(report_markdown(report))
+    return {"json": pj, "md": pm}

@@ -1,0 +1,201 @@
+"""Figures of the reproduction report, like the paper's Figs. 15–18, plus sensitivity, Bode and
+hysteresis figures.
+
+Each tracking figure shows a window of the settled second half (two periods of the square,
+three of the sine) with r, F r and y on top and the tracking error e = F r − y below, so the
+error is visible at its own scale; each voltage figure shows u with the amplifier limits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+__all__ = ["plot_sensitivity", "plot_tracking", "plot_voltage", "write_figures"]
+
+_STYLE = {
+    "feedforward": {"color": "tab:orange", "lw": 1.0},
+    "feedback": {"color": "tab:green", "lw": 1.0},
+    "pid_notch": {"color": "tab:purple", "lw": 1.0},
+    "composite": {"color": "tab:red", "lw": 1.0},
+    "composite_inner": {"color": "tab:brown", "lw": 1.0},
+    "composite_ref": {"color": "tab:blue", "lw": 1.4},
+}
+
+
+def _window(res: Any, periods: float, f_hz: float) -> slice:
+    n = len(res.t)
+    m = min(round(periods / f_hz * res.fs), n - n // 2)
+    return slice(n - m, n)
+
+
+def plot_tracking(
+    report: Any, scenario: str, path: str | Path, *, periods: float, f_hz: float, title: str
+) -> Path:
+    """Fig. 15/17: reference, F r and y on top; e = F r − y for each controller below."""
+    best = report.best_composite(scenario)["controller"]
+    res_best = report.results[(scenario, best)]
+    w = _window(res_best, periods, f_hz)
+    t_ms = 1e3 * res_best.t[w]
+    fig, (ax1, ax2) = plt.subplots(
+        2, 1, figsize=(8, 6.4), sharex=True, gridspec_kw={"height_ratios": [1.2, 1]}
+    )
+    ax1.plot(t_ms, res_best.r[w], color="0.6", lw=1.0, ls="--", label="r (reference)")
+    ax1.plot(t_ms, res_best.r_f[w], color="k", lw=1.6, label="F r (pre-filtered reference)")
+    ax1.plot(t_ms, res_best.y[w], color=_STYLE[best]["color"], lw=1.0, label=f"y, {best}")
+    ff = report.results.get((scenario, "feedforward"))
+    if ff is not None:
+        ax1.plot(
+            t_ms,
+            ff.y[w],
+            color=_STYLE["feedforward"]["color"],
+            lw=0.8,
+            alpha=0.8,
+            label="y, feedforward",
+        )
+    ax1.set_ylabel("displacement (µm)")
+    ax1.legend(loc="upper right", fontsize=8, ncol=2)
+    ax1.grid(alpha=0.3)
+    ax1.set_title(title)
+    for name in ("feedforward", "feedback", "pid_notch", "composite", best):
+        res = report.results.get((scenario, name))
+        if res is None:
+            continue
+        rms = report.row(scenario, name)["rms_um"]
+        ax2.plot(t_ms, res.e[w], label=f"{name} ({rms:.3f} µm RMS)", **_STYLE[name])
+    ax2.axhline(0.0, color="k", lw=0.5)
+    ax2.set_xlabel("time (ms)")
+    ax2.set_ylabel("tracking error e = F r − y (µm)")
+    ax2.legend(loc="upper right", fontsize=8, ncol=2)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_voltage(
+    report: Any, scenario: str, path: str | Path, *, periods: float, f_hz: float, title: str
+) -> Path:
+    """Fig. 16/18: the control voltage u of the best composite and the single-path ones."""
+    best = report.best_composite(scenario)["controller"]
+    res_best = report.results[(scenario, best)]
+    w = _window(res_best, periods, f_hz)
+    t_ms = 1e3 * res_best.t[w]
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    for name in ("feedforward", "feedback", best):
+        res = report.results.get((scenario, name))
+        if res is not None:
+            ax.plot(t_ms, res.u[w], label=f"u, {name}", **_STYLE[name])
+    u_min, u_max = report.bench["u_min_V"], report.bench["u_max_V"]
+    ax.axhline(u_max, color="k", ls=":", lw=0.8, label=f"amplifier limits {u_min:g} / {u_max:g} V")
+    ax.axhline(u_min, color="k", ls=":", lw=0.8)
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("control voltage u (V)")
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_sensitivity(report: Any, controllers: dict[str, Any], path: str | Path) -> Path:
+    """|S(j2πf)| of each feedback design with the scenario frequencies marked."""
+    f = np.logspace(0, np.log10(5000.0), 800)
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    for label, ctrl in controllers.items():
+        ax.loglog(f, ctrl.sensitivity(f), label=label)
+    for fr in (20.0, 600.0):
+        ax.axvline(fr, color="0.5", ls="--", lw=0.8)
+    ax.axhline(1.0, color="k", lw=0.6)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|S(j2πf)| = |1/(1 + k_h G K)|")
+    ax.set_title("Sensitivity of the feedback designs (dashed: 20 Hz and 600 Hz)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _extra_figures(model: Any, out: Path) -> dict[str, str]:
+    """Hysteresis and Bode figures from pms.plots (when that module offers them)."""
+    figs: dict[str, str] = {}
+    try:
+        from pms import plots
+    except ImportError:
+        return figs
+    for fname, func in (("hysteresis", "plot_hysteresis"), ("bode", "plot_bode")):
+        fn = getattr(plots, func, None)
+        if fn is None:
+            continue
+        fig = fn(model)
+        fig = getattr(fig, "figure", fig)
+        p = out / f"{fname}.png"
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        figs[fname] = str(p)
+    return figs
+
+
+def write_figures(
+    report: Any, model: Any, out: str | Path, controllers: dict[str, Any] | None = None
+) -> dict[str, str]:
+    """Write every figure of the report into ``out``; return name → path."""
+    out = Path(out)
+    figs: dict[str, str] = {}
+    spec = {
+        "square20": (
+            "fig15_square20_tracking",
+            "fig16_square20_voltage",
+            2.0,
+            20.0,
+            "20 Hz square, 20–60 µm",
+        ),
+        "sine600": (
+            "fig17_sine600_tracking",
+            "fig18_sine600_voltage",
+            3.0,
+            600.0,
+            "600 Hz sine, 10 µm about 40 µm",
+        ),
+    }
+    for sc, (ftrack, fvolt, periods, f_hz, what) in spec.items():
+        if not any(k[0] == sc for k in report.results):
+            continue
+        figs[ftrack] = str(
+            plot_tracking(
+                report,
+                sc,
+                out / f"{ftrack}.png",
+                periods=periods,
+                f_hz=f_hz,
+                title=f"Tracking: {what} (cf. paper Fig. {15 if sc == 'square20' else 17})",
+            )
+        )
+        figs[fvolt] = str(
+            plot_voltage(
+                report,
+                sc,
+                out / f"{fvolt}.png",
+                periods=periods,
+                f_hz=f_hz,
+                title=f"Control voltage: {what} (cf. paper Fig. {16 if sc == 'square20' else 18})",
+            )
+        )
+    if controllers:
+        figs["sensitivity"] = str(plot_sensitivity(report, controllers, out / "sensitivity.png"))
+    figs.update(_extra_figures(model, out))
+    return figs

@@ -1,0 +1,72 @@
+"""``pms reproduce``: the paper's experiments on the simulated bench, with a report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register the ``reproduce`` subcommand on an argparse ``subparsers`` object."""
+    p = subparsers.add_parser(
+        "reproduce",
+        help="run the paper's experiments (§5.3) on the default bench and write a report",
+        description=(
+            "Identify the bench, design the feed-forward, H∞ feedback and composite "
+            "controllers, run the 20 Hz square and 600 Hz sine, print the RMS table and write "
+            "report.json, report.md and the figures into --out."
+        ),
+    )
+    p.add_argument("--out", default="pms-reproduce", help="output directory (default: %(default)s)")
+    p.add_argument("--fs", type=float, default=20000.0, help="control rate in Hz (default: 20000)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default: 0)")
+    p.add_argument(
+        "--method",
+        choices=("dk", "mixsyn"),
+        default="dk",
+        help="feedback synthesis: D-K iteration (the paper) or one H∞ solve (default: dk)",
+    )
+    p.add_argument(
+        "--nominal",
+        action="store_true",
+        help="design on the nominal paper model instead of identifying the bench",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``pms.experiments.reproduce`` with progress on stderr and the table on stdout."""
+    from pms.experiments import reproduce
+    from pms.report import format_table
+
+    t0 = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    try:
+        report = reproduce(
+            fs=args.fs,
+            seed=args.seed,
+            out=args.out,
+            method=args.method,
+            identify=False if args.nominal else None,
+            figures=not args.no_figures,
+            progress=progress,
+        )
+    except ValueError as exc:
+        print(f"pms reproduce: error: {exc}", file=sys.stderr)
+        return 2
+    print(format_table(report))
+    print()
+    print(f"design model: {report.design_model}")
+    print(
+        f"wrote {args.out}/report.json, {args.out}/report.md and {len(report.figures)} figures "
+        f"in {report.elapsed_s:.1f} s"
+    )
+    return 0
