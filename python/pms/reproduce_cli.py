@@ -35,6 +35,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="design on the nominal paper model instead of identifying the bench",
     )
+    p.add_argument(
+        "--duration-scale",
+        type=float,
+        default=1.0,
+        help="scale every run's length (default: 1; e.g. 0.5 for a quick look)",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     return p
 
@@ -57,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
             method=args.method,
             identify=False if args.nominal else None,
             figures=not args.no_figures,
+            duration_scale=args.duration_scale,
             progress=progress,
         )
     except ValueError as exc:

@@ -1,0 +1,115 @@
+"""``reproduce()`` on short runs with a fast design: the report's structure, the ordering of the
+controllers, the files it writes, and the ``pms reproduce`` command."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import pms
+from pms import experiments as X
+
+FS = 20000.0
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    """One short reproduce (runs at 60 % length, one H∞ solve per weight set), written to disk."""
+    out = tmp_path_factory.mktemp("reproduce")
+    messages: list[str] = []
+    report = X.reproduce(
+        fs=FS,
+        seed=3,
+        out=out,
+        method="mixsyn",
+        identify=False,
+        duration_scale=0.6,
+        progress=messages.append,
+    )
+    return report, out, messages
+
+
+def test_rows_have_every_scenario_and_controller(quick):
+    report, _, _ = quick
+    keys = {(r["scenario"], r["controller"]) for r in report.rows}
+    assert keys == {(s, c) for s in X.SCENARIOS for c in X.CONTROLLERS}
+    for r in report.rows:
+        assert set(r) >= {"scenario", "controller", "rms_um", "peak_um", "amplitude_um"}
+        assert np.isfinite(r["rms_um"]) and r["rms_um"] > 0
+        assert r["peak_um"] >= r["rms_um"]
+        assert not r["fault"]
+        # u never leaves the amplifier range
+        assert report.bench["u_min_V"] <= r["u_min_V"] <= r["u_max_V"] <= report.bench["u_max_V"]
+    assert report.row("square20", "feedforward")["amplitude_um"] == pytest.approx(20.0, rel=0.05)
+    assert report.row("sine600", "feedforward")["amplitude_um"] == pytest.approx(10.0, rel=0.06)
+
+
+def test_best_composite_beats_single_paths(quick):
+    report, _, _ = quick
+    for sc in X.SCENARIOS:
+        best = report.best_composite(sc)["rms_um"]
+        assert best < report.row(sc, "feedforward")["rms_um"]
+        assert best < report.row(sc, "feedback")["rms_um"]
+        assert best < report.row(sc, "pid_notch")["rms_um"]
+
+
+def test_reference_aware_design_fixes_600hz(quick):
+    report, _, _ = quick
+    paper = report.designs["sine600/composite"]
+    ref = report.designs["sine600/composite_ref"]
+    assert paper["S_600Hz"] > 1.2  # the paper's weights amplify the FF error at 600 Hz
+    assert ref["S_600Hz"] < 0.2
+    assert ref["F_gain_at_scenario"] >= 0.95
+    assert report.row("sine600", "composite_ref")["rms_um"] < report.row("sine600", "composite")[
+        "rms_um"
+    ]
+
+
+def test_files_written(quick):
+    report, out, messages = quick
+    data = json.loads((out / "report.json").read_text())
+    assert data["rows"] == report.rows
+    md = (out / "report.md").read_text()
+    for needle in ("0.19", "0.78", "S(600 Hz)", "eq. (27)", "square20", "sine600"):
+        assert needle in md
+    for name in (
+        "fig15_square20_tracking",
+        "fig16_square20_voltage",
+        "fig17_sine600_tracking",
+        "fig18_sine600_voltage",
+    ):
+        p = out / f"{name}.png"
+        assert p.exists() and p.stat().st_size > 10_000
+        assert report.figures[name] == str(p)
+    assert any("running" in m for m in messages)
+
+
+def test_bench_is_not_the_design_model():
+    bench = X.default_bench()
+    model = pms.PMSModel.paper()
+    assert bench.tau != model.tau and bench.mech_wn != model.mech_wn
+    assert not np.allclose(np.asarray(bench.hysteresis.weights), np.asarray(model.hysteresis.weights))
+
+
+def test_scenarios():
+    sq = X.SCENARIOS["square20"].reference(FS)
+    assert set(np.unique(sq)) == {20.0, 60.0}
+    sn = X.SCENARIOS["sine600"].reference(FS)
+    tail = sn[sn.size // 2 :]
+    assert tail.max() == pytest.approx(50.0, abs=0.01) and tail.min() == pytest.approx(30.0, abs=0.01)
+    with pytest.raises(ValueError):
+        X.SCENARIOS["sine600"].reference(FS, duration_s=0.0)
+
+
+def test_cli_reproduce_parser():
+    import argparse
+
+    from pms import reproduce_cli
+
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command")
+    reproduce_cli.add_parser(sub)
+    args = parser.parse_args(["reproduce", "--out", "x", "--method", "mixsyn", "--nominal"])
+    assert args.out == "x" and args.method == "mixsyn" and args.nominal
