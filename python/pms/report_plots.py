@@ -38,16 +38,17 @@ def _window(res: Any, periods: float, f_hz: float) -> slice:
 def plot_tracking(
     report: Any, scenario: str, path: str | Path, *, periods: float, f_hz: float, title: str
 ) -> Path:
-    """Fig. 15/17: reference, F r and y on top; e = F r − y for each controller below."""
+    """Fig. 15/17: r, F r and y on top; below, e = F r − y of the feed-forward and composite
+    controllers at their own (small) scale, and of the feedback-only ones at theirs."""
     best = report.best_composite(scenario)["controller"]
     res_best = report.results[(scenario, best)]
     w = _window(res_best, periods, f_hz)
     t_ms = 1e3 * res_best.t[w]
-    fig, (ax1, ax2) = plt.subplots(
-        2, 1, figsize=(8, 6.4), sharex=True, gridspec_kw={"height_ratios": [1.2, 1]}
+    fig, (ax1, ax2, ax3) = plt.subplots(
+        3, 1, figsize=(8, 8), sharex=True, gridspec_kw={"height_ratios": [1.3, 1, 0.8]}
     )
     ax1.plot(t_ms, res_best.r[w], color="0.6", lw=1.0, ls="--", label="r (reference)")
-    ax1.plot(t_ms, res_best.r_f[w], color="k", lw=1.6, label="F r (pre-filtered reference)")
+    ax1.plot(t_ms, res_best.r_f[w], color="k", lw=1.8, label="F r (pre-filtered reference)")
     ax1.plot(t_ms, res_best.y[w], color=_STYLE[best]["color"], lw=1.0, label=f"y, {best}")
     ff = report.results.get((scenario, "feedforward"))
     if ff is not None:
@@ -60,20 +61,34 @@ def plot_tracking(
             label="y, feedforward",
         )
     ax1.set_ylabel("displacement (µm)")
+    lo, hi = ax1.get_ylim()
+    ax1.set_ylim(lo, hi + 0.35 * (hi - lo))  # headroom for the legend
     ax1.legend(loc="upper right", fontsize=8, ncol=2)
     ax1.grid(alpha=0.3)
     ax1.set_title(title)
-    for name in ("feedforward", "feedback", "pid_notch", "composite", best):
-        res = report.results.get((scenario, name))
-        if res is None:
-            continue
-        rms = report.row(scenario, name)["rms_um"]
-        ax2.plot(t_ms, res.e[w], label=f"{name} ({rms:.3f} µm RMS)", **_STYLE[name])
-    ax2.axhline(0.0, color="k", lw=0.5)
-    ax2.set_xlabel("time (ms)")
-    ax2.set_ylabel("tracking error e = F r − y (µm)")
-    ax2.legend(loc="upper right", fontsize=8, ncol=2)
-    ax2.grid(alpha=0.3)
+
+    def errors(ax: Any, names: tuple[str, ...]) -> None:
+        for name in names:
+            res = report.results.get((scenario, name))
+            if res is None:
+                continue
+            rms = report.row(scenario, name)["rms_um"]
+            ax.plot(t_ms, res.e[w], label=f"{name} ({rms:.3f} µm RMS)", **_STYLE[name])
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylabel("e = F r − y (µm)")
+        ax.legend(loc="upper right", fontsize=8, ncol=2)
+        ax.grid(alpha=0.3)
+
+    composites = tuple(
+        c
+        for c in ("composite", "composite_inner", "composite_ref")
+        if (scenario, c) in report.results
+    )
+    errors(ax2, ("feedforward", *composites))
+    ax2.set_title("tracking error: feed-forward and composite controllers", fontsize=9)
+    errors(ax3, ("feedback", "pid_notch"))
+    ax3.set_title("tracking error: feedback only (H∞, PID + notch)", fontsize=9)
+    ax3.set_xlabel("time (ms)")
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=120)
@@ -100,7 +115,7 @@ def plot_voltage(
     ax.set_xlabel("time (ms)")
     ax.set_ylabel("control voltage u (V)")
     ax.set_title(title)
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     path = Path(path)
