@@ -3,11 +3,14 @@ baseline's margins, the sensitivity claims and bad input."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
+import pms
 import pytest
 import scipy.signal as sg
-
-import pms
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pms import composite as C
 
 FS = 20000.0
@@ -62,38 +65,187 @@ class _Sos:
 
 
 def _reference_loop(bench, ctrl, r, noise):
-    """y, u, r_f of the composite loop, one sample at a time in Python."""
-    lin = bench.discrete_plant(FS)
-    plant_h = bench.hysteresis.copy()
-    plant_h.reset()
-    plant_g = _Sos(lin[1].sos if isinstance(lin, tuple) else lin.linear.sos)
+    """y, u, r_f of the loop, one sample at a time in Python with scipy and Preisach objects.
+
+    Per sample k: the reference sample is r[k + preview] (held at the end); r_f = F r and
+    v = (Ĝ⁻¹F) r run in parallel on it; the controller sees y_meas = y[k] + n[k], where y[k]
+    is the plant output from the inputs before k (the ZOH plant is strictly proper); then
+    u[k] = sat(Γ̂⁻¹(v) + K e) (outer) or Γ̂⁻¹(v + K e) (inner), and the plant steps with u[k].
+    """
+    hyst, lin = bench.discrete_plant(FS)
+    hyst = hyst.copy()
+    hyst.reset()
+    plant = _Sos(lin.sos)
     F = _Sos(ctrl.prefilter.sos)
     Gi = _Sos(ctrl.inverse.sos) if ctrl.inverse is not None else None
     Hi = ctrl.model.hysteresis.inverse() if ctrl.inverse is not None else None
     K = _Sos(ctrl.feedback.sos) if ctrl.feedback is not None else None
     n = r.size
-    y = np.zeros(n)
-    u = np.zeros(n)
-    rf = np.zeros(n)
-    y_now = plant_g.step(float(plant_h.apply(np.array([bench.u_min]))[0])) * 0.0
-    plant_h.reset()
-    plant_g = _Sos(plant_g.sos)
+    y, u, rf = np.zeros(n), np.zeros(n), np.zeros(n)
     y_now = 0.0
     for k in range(n):
         rk = r[min(k + ctrl.preview, n - 1)]
         rf[k] = F.step(rk)
         e = rf[k] - (y_now + noise[k])
         ufb = K.step(e) if K is not None else 0.0
-        if Gi is not None:
-            v = Gi.step(rf[k])
-            if ctrl.variant == "inner":
-                uk = float(Hi.apply(np.array([v + ufb]))[0])
-            else:
-                uk = float(Hi.apply(np.array([v]))[0]) + ufb
-        else:
+        if Gi is None:
             uk = ufb
-        uk = min(max(uk, bench.u_min), bench.u_max)
-        u[k] = uk
+        elif ctrl.variant == "inner":
+            uk = float(Hi.apply(np.array([Gi.step(rk) + ufb]))[0])
+        else:
+            uk = float(Hi.apply(np.array([Gi.step(rk)]))[0]) + ufb
+        u[k] = min(max(uk, bench.u_min), bench.u_max)
         y[k] = y_now
-        y_now = plant_g.step(float(plant_h.apply(np.array([uk]))[0]))
+        y_now = plant.step(float(hyst.apply(np.array([u[k]]))[0]))
     return y, u, rf
+
+
+@pytest.mark.parametrize("variant", ["outer", "inner"])
+def test_rust_loop_matches_python_reference(model, bench, paper_feedback, ff, variant):
+    ctrl = C.design_composite(
+        model,
+        FS,
+        variant=variant,
+        feedback_design=paper_feedback,
+        feedforward_design=ff,
+        prefilter_hz=250.0,
+    )
+    from pms.experiments import SCENARIOS
+
+    r = SCENARIOS["square20"].reference(FS, 0.03)  # 600 samples, one step up to 60 µm
+    res = C.simulate_closed_loop(bench, ctrl, r, FS, noise=True, seed=5)
+    noise = np.random.default_rng(5).normal(0.0, bench.noise_rms, r.size)
+    y, u, rf = _reference_loop(bench, ctrl, r, noise)
+    np.testing.assert_allclose(res.r_f, rf, atol=1e-9)
+    np.testing.assert_allclose(res.u, u, atol=1e-7)
+    np.testing.assert_allclose(res.y, y, atol=1e-8)
+    np.testing.assert_allclose(res.e, res.r_f - res.y)
+    assert res.rms == pytest.approx(np.sqrt(np.mean((rf - y)[r.size // 2 :] ** 2)), rel=1e-6)
+
+
+def test_feedforward_only_and_feedback_only_match_reference(model, bench, paper_feedback, ff):
+    from pms.experiments import SCENARIOS
+
+    r = SCENARIOS["sine600"].reference(FS, 0.02)
+    noise = np.random.default_rng(0).normal(0.0, bench.noise_rms, r.size)
+    for kw in ({"feedback": None}, {"feedforward": False, "feedback_design": paper_feedback}):
+        ctrl = C.design_composite(model, FS, feedforward_design=ff, prefilter_hz=250.0, **kw)
+        res = C.simulate_closed_loop(bench, ctrl, r, FS, noise=True, seed=0)
+        y, u, _rf = _reference_loop(bench, ctrl, r, noise)
+        np.testing.assert_allclose(res.u, u, atol=1e-7)
+        np.testing.assert_allclose(res.y, y, atol=1e-8)
+
+
+# ----------------------------------------------------------------------------------------------
+# designs
+
+
+def test_pid_notch_margins_hold_on_an_independent_check(model):
+    import control as ct
+
+    pid = C.design_pid_notch(model, FS)
+    k_h = C.nominal_slope(model.hysteresis)
+    L = k_h * model.G() * pid.tf()
+    gm, pm, _, _ = ct.margin(L)
+    assert gm >= 2.5 and pm >= 45.0  # the design included 1.5 samples of delay on top
+    cl = ct.feedback(L, 1)
+    assert np.all(np.real(ct.poles(cl)) < 0)
+    assert abs(pid.notch_hz - model.mech_wn / (2 * np.pi)) < 1e-9
+    # integral action: |S| small at 20 Hz, and the baseline is not a straw man
+    assert (
+        C.design_composite(model, FS, feedforward=False, feedback="pid_notch").sensitivity(20.0)[0]
+        < 0.2
+    )
+
+
+def test_prefilter_passes_the_reference(model):
+    ctrl = C.design_composite(model, FS, feedback=None, reference_hz=600.0)
+    assert ctrl.prefilter_gain(600.0)[0] >= 0.95
+    with pytest.raises(ValueError, match="keeps only"):
+        C.design_composite(model, FS, feedback=None, reference_hz=600.0, prefilter_hz=300.0)
+
+
+def test_paper_weights_amplify_at_600hz_reference_aware_does_not(model, paper_feedback, ff):
+    paper = C.design_composite(
+        model, FS, feedback_design=paper_feedback, feedforward_design=ff, prefilter_hz=250.0
+    )
+    assert 1.3 < paper.sensitivity(600.0)[0] < 2.5
+    assert paper.sensitivity(20.0)[0] < 0.5
+    from pms import synthesis
+
+    ref = C.design_composite(
+        model,
+        FS,
+        reference_hz=600.0,
+        feedback_design=synthesis.design_feedback(model, method="mixsyn", reference_hz=600.0),
+    )
+    assert ref.sensitivity(600.0)[0] < 0.2
+
+
+# ----------------------------------------------------------------------------------------------
+# bad input
+
+
+def test_bad_reference_and_rate(composite, bench):
+    r = np.full(100, 40.0)
+    for bad in (np.nan, np.inf, -np.inf):
+        rb = r.copy()
+        rb[17] = bad
+        with pytest.raises(ValueError, match="NaN/inf"):
+            C.simulate_closed_loop(bench, composite, rb, FS)
+    with pytest.raises(ValueError, match="differs"):
+        C.simulate_closed_loop(bench, composite, r, 10000.0)
+    for fs in (0.0, -FS, np.nan):
+        with pytest.raises(ValueError, match="fs"):
+            C.simulate_closed_loop(bench, composite, r, fs)
+    with pytest.raises(ValueError):
+        C.simulate_closed_loop(bench, composite, np.zeros((3, 3)), FS)
+    with pytest.raises(ValueError):
+        C.simulate_closed_loop(bench, composite, np.array([]), FS)
+    # a rejected call leaves the controller usable and the result reproducible
+    a = C.simulate_closed_loop(bench, composite, r, FS, seed=1)
+    b = C.simulate_closed_loop(bench, composite, r, FS, seed=1)
+    np.testing.assert_array_equal(a.y, b.y)
+
+
+def test_bad_design_arguments(model):
+    with pytest.raises(ValueError, match="fs"):
+        C.design_composite(model, 0.0, feedback=None)
+    with pytest.raises(ValueError, match="variant"):
+        C.design_composite(model, FS, feedback=None, variant="middle")
+    with pytest.raises(ValueError, match="needs"):
+        C.design_composite(model, FS, feedforward=False, feedback=None)
+    with pytest.raises(ValueError, match="reference_hz"):
+        C.design_composite(model, FS, feedback=None, reference_hz=FS)
+
+
+def test_reference_outside_travel_is_clamped_with_warning(composite, bench):
+    lo, hi = composite.travel
+    r = np.concatenate([np.full(300, hi + 50.0), np.full(300, lo - 50.0)])
+    with pytest.warns(RuntimeWarning, match="clamped"):
+        res = C.simulate_closed_loop(bench, composite, r, FS)
+    assert np.all(np.isfinite(res.y)) and np.all(np.isfinite(res.u))
+    assert res.r.max() <= hi and res.r.min() >= lo
+    assert np.all((res.u >= bench.u_min) & (res.u <= bench.u_max))
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    levels=st.lists(st.floats(-30.0, 110.0), min_size=1, max_size=6),
+    variant=st.sampled_from(["outer", "inner"]),
+)
+def test_u_never_leaves_the_amplifier_range(model, bench, paper_feedback, ff, levels, variant):
+    ctrl = C.design_composite(
+        model,
+        FS,
+        variant=variant,
+        feedback_design=paper_feedback,
+        feedforward_design=ff,
+        prefilter_hz=250.0,
+    )
+    r = np.repeat(np.asarray(levels), 200)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = C.simulate_closed_loop(bench, ctrl, r, FS, seed=2)
+    assert np.all(np.isfinite(res.u)) and np.all(np.isfinite(res.y))
+    assert res.u.min() >= bench.u_min and res.u.max() <= bench.u_max

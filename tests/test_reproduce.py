@@ -6,9 +6,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
-
 import pms
+import pytest
 from pms import experiments as X
 
 FS = 20000.0
@@ -62,9 +61,10 @@ def test_reference_aware_design_fixes_600hz(quick):
     assert paper["S_600Hz"] > 1.2  # the paper's weights amplify the FF error at 600 Hz
     assert ref["S_600Hz"] < 0.2
     assert ref["F_gain_at_scenario"] >= 0.95
-    assert report.row("sine600", "composite_ref")["rms_um"] < report.row("sine600", "composite")[
-        "rms_um"
-    ]
+    assert (
+        report.row("sine600", "composite_ref")["rms_um"]
+        < report.row("sine600", "composite")["rms_um"]
+    )
 
 
 def test_files_written(quick):
@@ -90,7 +90,9 @@ def test_bench_is_not_the_design_model():
     bench = X.default_bench()
     model = pms.PMSModel.paper()
     assert bench.tau != model.tau and bench.mech_wn != model.mech_wn
-    assert not np.allclose(np.asarray(bench.hysteresis.weights), np.asarray(model.hysteresis.weights))
+    assert not np.allclose(
+        np.asarray(bench.hysteresis.weights), np.asarray(model.hysteresis.weights)
+    )
 
 
 def test_scenarios():
@@ -98,7 +100,9 @@ def test_scenarios():
     assert set(np.unique(sq)) == {20.0, 60.0}
     sn = X.SCENARIOS["sine600"].reference(FS)
     tail = sn[sn.size // 2 :]
-    assert tail.max() == pytest.approx(50.0, abs=0.01) and tail.min() == pytest.approx(30.0, abs=0.01)
+    assert tail.max() == pytest.approx(50.0, abs=0.01) and tail.min() == pytest.approx(
+        30.0, abs=0.01
+    )
     with pytest.raises(ValueError):
         X.SCENARIOS["sine600"].reference(FS, duration_s=0.0)
 
