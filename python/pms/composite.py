@@ -27,7 +27,7 @@ from pms import _core
 
 __all__ = [
     "ClosedLoopResult",
-    "CompositeController",
+    "CompositeDesign",
     "PidNotch",
     "choose_prefilter_hz",
     "design_composite",
@@ -51,22 +51,13 @@ MIN_PREFILTER_GAIN = 0.95
 
 def _core_of(obj: Any) -> Any:
     """The ``pms._core`` object behind a Python wrapper (or the object itself)."""
-    for name in ("_core", "_inner", "inner", "core"):
-        inner = getattr(obj, name, None)
-        if inner is not None and type(inner).__module__.startswith("pms._core"):
-            return inner
-        if inner is not None and type(inner).__module__ == "builtins" and hasattr(inner, "apply"):
-            return inner
-    return obj
+    return getattr(obj, "_core", obj)
 
 
 def travel(hysteresis: Any) -> tuple[float, float]:
     """Output range of Γ (µm): its value with all relays down and all relays up."""
-    h = hysteresis.copy()
-    h.reset()
-    lo = float(h.apply(np.array([hysteresis.u_min]))[0])
-    hi = float(h.apply(np.array([hysteresis.u_max]))[0])
-    return lo, hi
+    lo, hi = hysteresis.output_range
+    return float(lo), float(hi)
 
 
 def nominal_slope(hysteresis: Any) -> float:
@@ -232,7 +223,7 @@ def design_pid_notch(
 
 
 @dataclass
-class CompositeController:
+class CompositeDesign:
     """A designed controller: the Rust ``CompositeController`` plus the designs behind it.
 
     ``feedback_tf`` is the continuous feedback K (V/µm, u = K (F r − y)) that the design
@@ -337,7 +328,7 @@ def design_composite(
     anti_windup: bool = True,
     name: str | None = None,
     **synthesis_options: Any,
-) -> CompositeController:
+) -> CompositeDesign:
     """Design the composite controller of ``model`` (a ``PMSModel``) at ``fs`` Hz.
 
     reference_hz: the frequency the reference lives at, when known. The H∞ feedback is then
@@ -468,7 +459,7 @@ def design_composite(
             gain_margin=pid.gain_margin,
             phase_margin_deg=pid.phase_margin_deg,
         )
-    return CompositeController(
+    return CompositeDesign(
         name=name,
         fs=fs,
         variant=variant,
@@ -570,7 +561,7 @@ def bench_plant(bench: Any, fs: float) -> Any:
 
 def simulate_closed_loop(
     bench: Any,
-    controller: CompositeController,
+    controller: CompositeDesign,
     r: Any,
     fs: float,
     *,

@@ -29,7 +29,7 @@ import numpy as np
 
 from pms.composite import (
     ClosedLoopResult,
-    CompositeController,
+    CompositeDesign,
     choose_prefilter_hz,
     design_composite,
     design_pid_notch,
@@ -345,7 +345,7 @@ def reproduce(
     rows: list[dict[str, Any]] = []
     designs: dict[str, dict[str, Any]] = {}
     results: dict[tuple[str, str], ClosedLoopResult] = {}
-    sens: dict[str, CompositeController] = {}  # for the sensitivity figure
+    sens: dict[str, CompositeDesign] = {}  # for the sensitivity figure
     for sc in SCENARIOS.values():
         corner = sc.prefilter_hz
         r = sc.reference(fs, sc.duration_s * duration_scale)
@@ -411,7 +411,7 @@ def _make_controller(
     common: dict[str, Any],
     hinf: Callable[[float | None], Any],
     pid: Any,
-) -> CompositeController:
+) -> CompositeDesign:
     """The controller ``name`` of the comparison, from the shared designs."""
     if name == "feedforward":
         ctrl = design_composite(model, fs, feedback=None, **common)
