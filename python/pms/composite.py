@@ -31,6 +31,7 @@ __all__ = [
     "PidNotch",
     "choose_prefilter_hz",
     "design_composite",
+    "design_feedforward",
     "design_pid_notch",
     "nominal_slope",
     "simulate_closed_loop",
@@ -86,14 +87,6 @@ def _discrete_gain(filt: Any, f_hz: np.ndarray, fs: float) -> np.ndarray:
         raise TypeError(f"{type(filt).__name__} exposes no .sos; cannot evaluate its response")
     _, h = sg.sosfreqz(sos, worN=np.atleast_1d(np.asarray(f_hz, dtype=float)), fs=fs)
     return h
-
-
-def _group_delay_samples(filt: Any, fs: float, f_hz: float) -> float:
-    """Group delay of a discrete SOS filter at f_hz, in samples (−dφ/dω by central difference)."""
-    df = max(1e-3 * f_hz, 0.05)
-    h = _discrete_gain(filt, np.array([max(f_hz - df, 0.0), f_hz + df]), fs)
-    dphi = np.angle(h[1] / h[0])
-    return float(-dphi / (2 * np.pi * (2 * df) / fs))
 
 
 def choose_prefilter_hz(reference_hz: float | None) -> float:
@@ -300,9 +293,49 @@ class CompositeDesign:
         return out
 
 
-def _zero_filter() -> Any:
-    """A filter whose output is 0: the feed-forward path of a feedback-only controller."""
-    return _core.SosFilter(np.array([[0.0, 0.0, 0.0, 1.0, 0.0, 0.0]]))
+def _check_prefilter_gain(prefilter: Any, fs: float, reference_hz: float, corner: float) -> float:
+    g = float(np.abs(_discrete_gain(prefilter, np.array([reference_hz]), fs))[0])
+    if g < MIN_PREFILTER_GAIN:
+        raise ValueError(
+            f"the pre-filter ({corner:.0f} Hz) keeps only {g:.3f} of the reference at "
+            f"{reference_hz} Hz (< {MIN_PREFILTER_GAIN}); raise prefilter_hz"
+        )
+    return g
+
+
+def design_feedforward(
+    model: Any,
+    fs: float,
+    *,
+    prefilter_hz: float | None = None,
+    reference_hz: float | None = None,
+) -> tuple[float, Any, Any]:
+    """(corner Hz, Ĝ⁻¹F, F) from ``feedforward_filters`` on the sampled model.
+
+    With ``prefilter_hz`` given it is used as it is (and checked against ``reference_hz``);
+    otherwise the corner starts at ``choose_prefilter_hz(reference_hz)`` and rises by 10 %
+    steps until the F really built keeps ≥ 0.95 of the reference.
+    """
+    from pms.discretize import feedforward_filters
+
+    fs = _check_fs(fs)
+    if prefilter_hz is not None:
+        corner = float(prefilter_hz)
+        inverse, prefilter = feedforward_filters(model.G(), fs, prefilter_hz=corner)
+        if reference_hz is not None:
+            _check_prefilter_gain(prefilter, fs, reference_hz, corner)
+        return corner, inverse, prefilter
+    corner = choose_prefilter_hz(reference_hz)
+    while True:
+        inverse, prefilter = feedforward_filters(model.G(), fs, prefilter_hz=corner)
+        if reference_hz is None:
+            return corner, inverse, prefilter
+        g = float(np.abs(_discrete_gain(prefilter, np.array([reference_hz]), fs))[0])
+        if g >= MIN_PREFILTER_GAIN:
+            return corner, inverse, prefilter
+        if corner * 1.1 >= fs / 4:
+            _check_prefilter_gain(prefilter, fs, reference_hz, corner)
+        corner *= 1.1
 
 
 def _feedback_design(model: Any, fs: float, reference_hz: float | None, options: dict) -> Any:
@@ -347,7 +380,7 @@ def design_composite(
         ``(inverse, prefilter)`` pair), so that variants share one synthesis.
     method, order, **synthesis_options: passed to ``design_feedback``.
     """
-    from pms import discretize as _disc
+    from pms.discretize import discretize, group_delay_samples
 
     fs = _check_fs(fs)
     if variant not in ("outer", "inner"):
@@ -361,26 +394,16 @@ def design_composite(
     if prefilter_hz is not None and not (0 < prefilter_hz < fs / 2):
         raise ValueError(f"prefilter_hz must lie in (0, fs/2), got {prefilter_hz}")
 
-    # --- feed-forward: Ĝ⁻¹ and F from the sampled plant; F's corner raised until it passes
-    # the reference.
-    corner = float(prefilter_hz) if prefilter_hz is not None else choose_prefilter_hz(reference_hz)
+    # --- feed-forward: Ĝ⁻¹F and F from the sampled plant
     if feedforward_design is None:
-        inverse, prefilter = _disc.feedforward_filters(model.G(), fs, prefilter_hz=corner)
-        while reference_hz is not None and prefilter_hz is None:
-            g = float(np.abs(_discrete_gain(prefilter, np.array([reference_hz]), fs))[0])
-            if g >= MIN_PREFILTER_GAIN or corner * 1.1 >= fs / 4:
-                break
-            corner *= 1.1
-            inverse, prefilter = _disc.feedforward_filters(model.G(), fs, prefilter_hz=corner)
+        corner, inverse, prefilter = design_feedforward(
+            model, fs, prefilter_hz=prefilter_hz, reference_hz=reference_hz
+        )
     else:
         inverse, prefilter = feedforward_design
-    if reference_hz is not None:
-        g = float(np.abs(_discrete_gain(prefilter, np.array([reference_hz]), fs))[0])
-        if g < MIN_PREFILTER_GAIN:
-            raise ValueError(
-                f"the pre-filter ({corner:.0f} Hz) keeps only {g:.3f} of the reference at "
-                f"{reference_hz} Hz (< {MIN_PREFILTER_GAIN}); raise prefilter_hz"
-            )
+        corner = float(prefilter_hz) if prefilter_hz is not None else float("nan")
+        if reference_hz is not None:
+            _check_prefilter_gain(prefilter, fs, reference_hz, corner)
 
     # --- feedback
     fb_design = None
@@ -414,14 +437,14 @@ def design_composite(
 
             fb_filter = synthesis.to_discrete(K_used, fs, method="tustin", prewarp_hz=prewarp)
         else:
-            fb_filter = _disc.discretize(K_used, fs, method="tustin", prewarp_hz=prewarp)
+            fb_filter = discretize(K_used, fs, method="tustin", prewarp_hz=prewarp)
 
     hyst_inv = model.hysteresis.inverse() if feedforward else None
     inv = inverse if feedforward else None
 
     # --- preview: F's group delay at the reference (or at low frequency)
     f_gd = reference_hz if reference_hz is not None else min(20.0, corner / 10)
-    gd = _group_delay_samples(prefilter, fs, f_gd)
+    gd = group_delay_samples(prefilter, fs, f_gd)
     if preview is True:
         n_preview = max(round(gd), 0)
     elif preview is False:
@@ -433,7 +456,7 @@ def design_composite(
 
     core = _core.CompositeController(
         prefilter=_core_of(prefilter),
-        inverse_filter=_core_of(inv) if inv is not None else _zero_filter(),
+        inverse_filter=_core_of(inv) if inv is not None else None,
         hysteresis_inverse=_core_of(hyst_inv) if hyst_inv is not None else None,
         feedback=_core_of(fb_filter) if fb_filter is not None else None,
         u_min=float(model.u_min),

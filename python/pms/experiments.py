@@ -30,7 +30,7 @@ import numpy as np
 from pms.composite import (
     ClosedLoopResult,
     CompositeDesign,
-    choose_prefilter_hz,
+    design_feedforward,
     design_composite,
     design_pid_notch,
     simulate_closed_loop,
@@ -75,7 +75,7 @@ class Scenario:
     name: str
     reference_hz: float
     duration_s: float
-    prefilter_hz: float
+    prefilter_hz: float | None  # None: the lowest corner that keeps ≥ 0.95 at reference_hz
     amplitude_um: float
     description: str
 
@@ -109,9 +109,9 @@ SCENARIOS: dict[str, Scenario] = {
         name="sine600",
         reference_hz=600.0,
         duration_s=0.1,
-        prefilter_hz=choose_prefilter_hz(600.0),
+        prefilter_hz=None,
         amplitude_um=10.0,
-        description="600 Hz sine, 10 µm about 40 µm (smooth 20 ms lead-in)",
+        description="600 Hz sine, 10 µm about 40 µm (smooth 20 ms lead-in), F passing ≥ 95 %",
     ),
 }
 
@@ -317,7 +317,7 @@ def reproduce(
 
     # One synthesis per distinct weight set, shared by every controller that uses it.
     feedback_cache: dict[float | None, Any] = {}
-    ff_cache: dict[float, tuple[Any, Any]] = {}
+    ff_cache: dict[str, tuple[float, Any, Any]] = {}
 
     def hinf(reference_hz: float | None) -> Any:
         if reference_hz not in feedback_cache:
@@ -332,12 +332,12 @@ def reproduce(
             )
         return feedback_cache[reference_hz]
 
-    def ff(corner: float) -> tuple[Any, Any]:
-        if corner not in ff_cache:
-            from pms import discretize
-
-            ff_cache[corner] = discretize.feedforward_filters(model.G(), fs, prefilter_hz=corner)
-        return ff_cache[corner]
+    def ff(sc: Scenario) -> tuple[float, Any, Any]:
+        if sc.name not in ff_cache:
+            ff_cache[sc.name] = design_feedforward(
+                model, fs, prefilter_hz=sc.prefilter_hz, reference_hz=sc.reference_hz
+            )
+        return ff_cache[sc.name]
 
     say("tuning the PID + notch baseline ...")
     pid = design_pid_notch(model, fs)
@@ -347,9 +347,9 @@ def reproduce(
     results: dict[tuple[str, str], ClosedLoopResult] = {}
     sens: dict[str, CompositeDesign] = {}  # for the sensitivity figure
     for sc in SCENARIOS.values():
-        corner = sc.prefilter_hz
+        corner, inverse, prefilter = ff(sc)
         r = sc.reference(fs, sc.duration_s * duration_scale)
-        common = {"prefilter_hz": corner, "feedforward_design": ff(corner)}
+        common = {"prefilter_hz": corner, "feedforward_design": (inverse, prefilter)}
         for name in CONTROLLERS:
             ctrl = _make_controller(name, model, fs, sc, common, hinf, pid)
             say(f"running {sc.name} with {name} ...")
