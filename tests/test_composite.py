@@ -37,7 +37,7 @@ def paper_feedback(model):
 
 @pytest.fixture(scope="module")
 def ff(model):
-    return pms.discretize.feedforward_filters(model.G(), FS, prefilter_hz=250.0)
+    return pms.feedforward_filters(model.G(), FS, prefilter_hz=250.0)
 
 
 @pytest.fixture()
@@ -53,67 +53,103 @@ def composite(model, paper_feedback, ff):
 
 
 class _Sos:
-    """A biquad cascade stepped sample by sample with scipy (direct form II transposed)."""
+    """A biquad cascade stepped one sample at a time with scipy (``sosfilt`` with state)."""
 
     def __init__(self, sos: np.ndarray):
         self.sos = np.asarray(sos, dtype=float)
         self.zi = np.zeros((self.sos.shape[0], 2))
+
+    def peek(self, x: float) -> float:
+        return float(sg.sosfilt(self.sos, np.array([x]), zi=self.zi)[0][0])
 
     def step(self, x: float) -> float:
         y, self.zi = sg.sosfilt(self.sos, np.array([x]), zi=self.zi)
         return float(y[0])
 
 
-def _reference_loop(bench, ctrl, r, noise):
-    """y, u, r_f of the loop, one sample at a time in Python with scipy and Preisach objects.
+class _StateSpace:
+    """x' = A x + B u, y = C x + D u, in numpy."""
 
-    Per sample k: the reference sample is r[k + preview] (held at the end); r_f = F r and
-    v = (Ĝ⁻¹F) r run in parallel on it; the controller sees y_meas = y[k] + n[k], where y[k]
-    is the plant output from the inputs before k (the ZOH plant is strictly proper); then
-    u[k] = sat(Γ̂⁻¹(v) + K e) (outer) or Γ̂⁻¹(v + K e) (inner), and the plant steps with u[k].
+    def __init__(self, f):
+        self.A, self.B, self.C, self.D = (np.asarray(m, dtype=float) for m in (f.A, f.B, f.C, f.D))
+        self.B = self.B.reshape(-1)
+        self.C = self.C.reshape(-1)
+        self.D = float(np.asarray(self.D).reshape(-1)[0])
+        self.zi = np.zeros(self.A.shape[0])
+
+    def peek(self, u: float) -> float:
+        return float(self.C @ self.zi + self.D * u)
+
+    def step(self, u: float) -> float:
+        y = self.peek(u)
+        self.zi = self.A @ self.zi + self.B * u
+        return y
+
+
+def _lin(f):
+    return _Sos(f.sos) if hasattr(f, "sos") else _StateSpace(f)
+
+
+def _reference_loop(bench, ctrl, r, noise):
+    """y, u, r_f of the loop, one sample at a time in Python (scipy/numpy + Preisach objects).
+
+    Per sample k: the controller takes r[k + preview] (held at the end); r_f = F r and
+    v = (Ĝ⁻¹F) r run in parallel on it; it sees y[k] + n[k], y[k] = C x[k] of the ZOH plant;
+    u[k] = sat(Γ̂⁻¹(v) + K e) (outer) or sat(Γ̂⁻¹(v + K e)) (inner); K's state update is kept
+    while u is saturated only if it does not drive K's output further into the limit
+    (conditional integration); then the plant steps with Γ(clamp u[k]).
     """
-    hyst, lin = bench.discrete_plant(FS)
-    hyst = hyst.copy()
+    hyst = bench.hysteresis.copy()
     hyst.reset()
-    plant = _Sos(lin.sos)
-    F = _Sos(ctrl.prefilter.sos)
-    Gi = _Sos(ctrl.inverse.sos) if ctrl.inverse is not None else None
+    plant = _StateSpace(bench.discrete_linear(FS))
+    F = _lin(ctrl.prefilter)
+    Gi = _lin(ctrl.inverse) if ctrl.inverse is not None else None
     Hi = ctrl.model.hysteresis.inverse() if ctrl.inverse is not None else None
-    K = _Sos(ctrl.feedback.sos) if ctrl.feedback is not None else None
+    if Hi is not None:
+        Hi.reset()
+    K = _lin(ctrl.feedback) if ctrl.feedback is not None else None
+    hi_lo, hi_hi = ctrl.model.hysteresis.u_min, ctrl.model.hysteresis.u_max
     n = r.size
     y, u, rf = np.zeros(n), np.zeros(n), np.zeros(n)
-    y_now = 0.0
     for k in range(n):
+        y[k] = plant.peek(0.0)
         rk = r[min(k + ctrl.preview, n - 1)]
         rf[k] = F.step(rk)
-        e = rf[k] - (y_now + noise[k])
-        ufb = K.step(e) if K is not None else 0.0
+        e = rf[k] - (y[k] + noise[k])
+        fb = K.peek(e) if K is not None else 0.0
         if Gi is None:
-            uk = ufb
+            raw = fb
         elif ctrl.variant == "inner":
-            uk = float(Hi.apply(np.array([Gi.step(rk) + ufb]))[0])
+            raw = float(Hi.apply(np.array([Gi.step(rk) + fb]))[0])
         else:
-            uk = float(Hi.apply(np.array([Gi.step(rk)]))[0]) + ufb
-        u[k] = min(max(uk, bench.u_min), bench.u_max)
-        y[k] = y_now
-        y_now = plant.step(float(hyst.apply(np.array([u[k]]))[0]))
+            raw = float(Hi.apply(np.array([Gi.step(rk)]))[0]) + fb
+        if K is not None:
+            top, bottom = bench.u_max, bench.u_min
+            if ctrl.variant == "inner" and Gi is not None:
+                top, bottom = min(top, hi_hi), max(bottom, hi_lo)
+            high, low = raw >= top, raw <= bottom
+            saved = K.zi.copy()
+            K.step(e)
+            if (high or low) and ((high and K.peek(e) > fb) or (low and K.peek(e) < fb)):
+                K.zi = saved
+        u[k] = min(max(raw, bench.u_min), bench.u_max)
+        plant.step(float(hyst.apply(np.array([u[k]]))[0]))
     return y, u, rf
 
 
 @pytest.mark.parametrize("variant", ["outer", "inner"])
-def test_rust_loop_matches_python_reference(model, bench, paper_feedback, ff, variant):
+def test_rust_loop_matches_python_reference(model, bench, paper_feedback, variant):
+    # A 600 Hz pre-filter makes the 40 µm step drive u into both limits, so the saturation
+    # and the anti-windup logic are compared too.
     ctrl = C.design_composite(
-        model,
-        FS,
-        variant=variant,
-        feedback_design=paper_feedback,
-        feedforward_design=ff,
-        prefilter_hz=250.0,
+        model, FS, variant=variant, feedback_design=paper_feedback, prefilter_hz=600.0
     )
     from pms.experiments import SCENARIOS
 
-    r = SCENARIOS["square20"].reference(FS, 0.03)  # 600 samples, one step up to 60 µm
+    # 1200 samples: up to 20 µm, then to 60 µm
+    r = SCENARIOS["square20"].reference(FS, 0.06)
     res = C.simulate_closed_loop(bench, ctrl, r, FS, noise=True, seed=5)
+    assert np.any(res.u == bench.u_max) and np.any(res.u == bench.u_min)
     noise = np.random.default_rng(5).normal(0.0, bench.noise_rms, r.size)
     y, u, rf = _reference_loop(bench, ctrl, r, noise)
     np.testing.assert_allclose(res.r_f, rf, atol=1e-9)

@@ -38,9 +38,7 @@ def naive_relay_grid(w, u_min, u_max, u):
 @st.composite
 def weight_mats(draw, max_n=8):
     n = draw(st.integers(1, max_n))
-    vals = draw(
-        st.lists(st.floats(0.0, 3.0, allow_nan=False), min_size=n * n, max_size=n * n)
-    )
+    vals = draw(st.lists(st.floats(0.0, 3.0, allow_nan=False), min_size=n * n, max_size=n * n))
     return np.tril(np.array(vals).reshape(n, n))
 
 
@@ -112,8 +110,14 @@ def test_return_point_memory(w, hist, wiggle, mode):
 
 
 @SETTINGS
-@given(weight_mats(), st.floats(100.0, 119.0), st.floats(-19.0, 0.0),
-       st.floats(100.0, 119.0), st.floats(-19.0, 0.0), modes)
+@given(
+    weight_mats(),
+    st.floats(100.0, 119.0),
+    st.floats(-19.0, 0.0),
+    st.floats(100.0, 119.0),
+    st.floats(-19.0, 0.0),
+    modes,
+)
 def test_congruent_minor_loops(w, Ma, ma, Mb, mb, mode):
     """The same oscillation between u- and u+ after different histories gives loops that
     differ by a constant shift."""
@@ -186,8 +190,9 @@ def test_inverse_consistency_linear(w, hist, fr):
     u = Hi.apply(target)
     assert np.all((u >= U_MIN) & (u <= U_MAX))
     y = H.apply(u)
-    np.testing.assert_allclose(y, np.clip(target, 1.5, 1.5 + span), rtol=0,
-                               atol=1e-9 * max(span, 1e-300))
+    np.testing.assert_allclose(
+        y, np.clip(target, 1.5, 1.5 + span), rtol=0, atol=1e-9 * max(span, 1e-300)
+    )
     if span > 0:
         assert np.all(u[target > 1.5 + span] == U_MAX)
         assert np.all(u[target < 1.5] == U_MIN)
