@@ -11,13 +11,25 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 __all__ = ["plot_sensitivity", "plot_tracking", "plot_voltage", "write_figures"]
+
+
+def _figure(nrows: int = 1, size: tuple[float, float] = (8, 4.2), **kw: Any) -> tuple[Figure, Any]:
+    """A figure on its own Agg canvas (no pyplot state, no global backend switch)."""
+    fig = Figure(figsize=size, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, 1, **kw)
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    fig.savefig(path, dpi=120, format="png")
+    return path
+
 
 _STYLE = {
     "feedforward": {"color": "tab:orange", "lw": 1.0},
@@ -44,8 +56,8 @@ def plot_tracking(
     res_best = report.results[(scenario, best)]
     w = _window(res_best, periods, f_hz)
     t_ms = 1e3 * res_best.t[w]
-    fig, (ax1, ax2, ax3) = plt.subplots(
-        3, 1, figsize=(8, 8), sharex=True, gridspec_kw={"height_ratios": [1.3, 1, 0.8]}
+    fig, (ax1, ax2, ax3) = _figure(
+        3, (8, 8), sharex=True, gridspec_kw={"height_ratios": [1.3, 1, 0.8]}
     )
     ax1.plot(t_ms, res_best.r[w], color="0.6", lw=1.0, ls="--", label="r (reference)")
     ax1.plot(t_ms, res_best.r_f[w], color="k", lw=1.8, label="F r (pre-filtered reference)")
@@ -89,11 +101,7 @@ def plot_tracking(
     errors(ax3, ("feedback", "pid_notch"))
     ax3.set_title("tracking error: feedback only (H∞, PID + notch)", fontsize=9)
     ax3.set_xlabel("time (ms)")
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_voltage(
@@ -104,7 +112,7 @@ def plot_voltage(
     res_best = report.results[(scenario, best)]
     w = _window(res_best, periods, f_hz)
     t_ms = 1e3 * res_best.t[w]
-    fig, ax = plt.subplots(figsize=(8, 4.2))
+    fig, ax = _figure()
     for name in ("feedforward", "feedback", best):
         res = report.results.get((scenario, name))
         if res is not None:
@@ -117,17 +125,13 @@ def plot_voltage(
     ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_sensitivity(report: Any, controllers: dict[str, Any], path: str | Path) -> Path:
     """|S(j2πf)| of each feedback design with the scenario frequencies marked."""
     f = np.logspace(0, np.log10(5000.0), 800)
-    fig, ax = plt.subplots(figsize=(8, 4.2))
+    fig, ax = _figure()
     for label, ctrl in controllers.items():
         ax.loglog(f, ctrl.sensitivity(f), label=label)
     for fr in (20.0, 600.0):
@@ -138,31 +142,18 @@ def plot_sensitivity(report: Any, controllers: dict[str, Any], path: str | Path)
     ax.set_title("Sensitivity of the feedback designs (dashed: 20 Hz and 600 Hz)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
-def _extra_figures(model: Any, out: Path) -> dict[str, str]:
-    """Hysteresis and Bode figures from pms.plots (when that module offers them)."""
-    figs: dict[str, str] = {}
-    try:
-        from pms import plots
-    except ImportError:
-        return figs
-    for fname, func in (("hysteresis", "plot_hysteresis"), ("bode", "plot_bode")):
-        fn = getattr(plots, func, None)
-        if fn is None:
-            continue
-        fig = fn(model)
-        fig = getattr(fig, "figure", fig)
-        p = out / f"{fname}.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        figs[fname] = str(p)
-    return figs
+def _extra_figures(model: Any, out: Path, fs: float) -> dict[str, str]:
+    """Hysteresis loops, the Preisach density and the Bode plot of G, from ``pms.plots``."""
+    from pms import plots
+
+    return {
+        "hysteresis": str(plots.preisach_loops(out / "hysteresis.png", model)),
+        "preisach_density": str(plots.preisach_density(out / "preisach_density.png", model)),
+        "bode": str(plots.bode(out / "bode.png", model, fs=fs)),
+    }
 
 
 def write_figures(
@@ -212,5 +203,5 @@ def write_figures(
         )
     if controllers:
         figs["sensitivity"] = str(plot_sensitivity(report, controllers, out / "sensitivity.png"))
-    figs.update(_extra_figures(model, out))
+    figs.update(_extra_figures(model, out, report.fs))
     return figs
