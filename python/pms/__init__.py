@@ -5,7 +5,7 @@ user-facing API and rad/s inside transfer functions.
 """
 
 from pms import _core
-from pms._core import SosFilter, StateSpaceFilter
+from pms._core import CompositeController, Plant, SosFilter, StateSpaceFilter, closed_loop
 from pms.composite import CompositeDesign, design_composite, design_pid_notch, simulate_closed_loop
 from pms.experiments import reproduce
 from pms.hysteresis import Preisach, PreisachInverse
@@ -13,12 +13,15 @@ from pms.hysteresis import Preisach, PreisachInverse
 __version__ = _core.__version__
 
 __all__ = [
+    "CompositeController",
     "CompositeDesign",
+    "Plant",
     "Preisach",
     "PreisachInverse",
     "SosFilter",
     "StateSpaceFilter",
     "__version__",
+    "closed_loop",
     "design_composite",
     "design_pid_notch",
     "reproduce",
