@@ -472,7 +472,14 @@ def design_composite(
             val = getattr(fb_design, key, None)
             if val is not None:
                 info[key] = float(val)
-        info["method"] = method
+        info["method"] = getattr(fb_design, "method", method)
+        margins = getattr(fb_design, "margins", None) or {}
+        for key in ("gm", "pm", "crossover_hz"):
+            if key in margins:
+                info[f"design_{key}"] = float(margins[key])
+        rs = getattr(fb_design, "robust_stability", None)
+        if isinstance(rs, dict) and "all_stable" in rs:
+            info["robustly_stable"] = bool(rs["all_stable"])
     if pid is not None:
         info.update(
             kp=pid.kp,
