@@ -16,6 +16,7 @@ bench's own plant steps in Rust (``pms._core.closed_loop``).
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -557,6 +558,13 @@ class ClosedLoopResult:
     def settled(self) -> slice:
         """Index range of the settled second half."""
         return slice(len(self.e) // 2, len(self.e))
+
+    def head(self, n: int) -> ClosedLoopResult:
+        """The first n samples (e.g. the run proper, without the reference's known future)."""
+        k = slice(0, int(n))
+        return dataclasses.replace(
+            self, t=self.t[k], r=self.r[k], r_f=self.r_f[k], y=self.y[k], u=self.u[k], e=self.e[k]
+        )
 
 
 def rms_settled(e: np.ndarray) -> float:

@@ -30,8 +30,8 @@ import numpy as np
 from pms.composite import (
     ClosedLoopResult,
     CompositeDesign,
-    design_feedforward,
     design_composite,
+    design_feedforward,
     design_pid_notch,
     simulate_closed_loop,
 )
@@ -50,6 +50,9 @@ __all__ = [
 
 #: The paper's reported RMS errors for its composite controller (µm).
 PAPER_RMS_UM = {"square20": 0.19, "sine600": 0.78}
+
+#: Samples of reference generated past the end of each run (for the preview).
+REFERENCE_TAIL = 256
 
 #: Controllers compared, in table order.
 CONTROLLERS = (
@@ -201,6 +204,7 @@ class Report:
     method: str
     paper_rms_um: dict[str, float]
     eq27: Any = None
+    identification: dict[str, Any] | None = None
     notes: list[str] = field(default_factory=list)
     figures: dict[str, str] = field(default_factory=dict)
     elapsed_s: float = 0.0
@@ -221,18 +225,20 @@ class Report:
         return min(rows, key=lambda r: r["rms_um"])
 
 
-def _design_model(bench: Any, fs: float, seed: int, identify: bool | None, say) -> tuple[Any, str]:
+def _design_model(
+    bench: Any, fs: float, seed: int, identify: bool | None, say: Callable[[str], None]
+) -> tuple[Any, str, dict[str, Any] | None]:
     """The model the controllers are designed on: identified from the bench, or nominal."""
     from pms import PMSModel
 
     if identify is False:
-        return PMSModel.paper(), "nominal paper model (identification switched off)"
+        return PMSModel.paper(), "nominal paper model (identification switched off)", None
     try:
-        from pms.identify import identify_model
+        from pms import identify as _identify
     except ImportError:
         if identify:
             raise
-        return PMSModel.paper(), "nominal paper model (pms.identify not available)"
+        return PMSModel.paper(), "nominal paper model (pms.identify not available)", None
     calls = [0]
 
     def run(u: np.ndarray) -> np.ndarray:
@@ -242,9 +248,14 @@ def _design_model(bench: Any, fs: float, seed: int, identify: bool | None, say) 
             np.asarray(u, dtype=float), fs, noise=True, seed=seed + 1000 + calls[0]
         )
 
-    say("identifying the bench ...")
-    model = identify_model(run, fs, u_min=float(bench.u_min), u_max=float(bench.u_max))
-    return model, "identified from the bench (pms.identify.identify_model)"
+    say("identifying the bench (pms.identify) ...")
+    lo, hi = float(bench.u_min), float(bench.u_max)
+    if hasattr(_identify, "identify"):
+        ident = _identify.identify(run, fs, u_min=lo, u_max=hi)
+        info = {"summary": ident.summary(), "model_error_nrmse": float(ident.model_error)}
+        return ident.model, "identified from the bench (pms.identify)", info
+    model = _identify.identify_model(run, fs, u_min=lo, u_max=hi)
+    return model, "identified from the bench (pms.identify.identify_model)", None
 
 
 def _bench_summary(bench: Any, perturbed: bool) -> dict[str, Any]:
@@ -312,7 +323,7 @@ def reproduce(
     perturbed = bench is None
     if bench is None:
         bench = default_bench()
-    model, model_note = _design_model(bench, fs, seed, identify, say)
+    model, model_note, ident_info = _design_model(bench, fs, seed, identify, say)
     syn_opts = dict(synthesis_options or {})
 
     # One synthesis per distinct weight set, shared by every controller that uses it.
@@ -348,12 +359,17 @@ def reproduce(
     sens: dict[str, CompositeDesign] = {}  # for the sensitivity figure
     for sc in SCENARIOS.values():
         corner, inverse, prefilter = ff(sc)
-        r = sc.reference(fs, sc.duration_s * duration_scale)
+        # The reference is known beyond the run (as a planned trajectory is), so the preview
+        # never reads past its end; only the run itself is scored.
+        n_run = round(sc.duration_s * duration_scale * fs)
+        r = sc.reference(fs, (n_run + REFERENCE_TAIL) / fs)
         common = {"prefilter_hz": corner, "feedforward_design": (inverse, prefilter)}
         for name in CONTROLLERS:
             ctrl = _make_controller(name, model, fs, sc, common, hinf, pid)
             say(f"running {sc.name} with {name} ...")
-            res = simulate_closed_loop(bench, ctrl, r, fs, noise=True, seed=seed)
+            if ctrl.preview > REFERENCE_TAIL:
+                raise ValueError(f"preview {ctrl.preview} exceeds the reference tail")
+            res = simulate_closed_loop(bench, ctrl, r, fs, noise=True, seed=seed).head(n_run)
             results[(sc.name, name)] = res
             rows.append(score(res, sc.name))
             summary = ctrl.summary()
@@ -383,6 +399,7 @@ def reproduce(
         method=method,
         paper_rms_um=dict(PAPER_RMS_UM),
         eq27=eq27,
+        identification=ident_info,
         notes=_notes(designs),
         results=results,
     )
