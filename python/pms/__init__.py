@@ -7,14 +7,17 @@ user-facing API and rad/s inside transfer functions.
 from pms import _core
 from pms._core import CompositeController, Plant, SosFilter, StateSpaceFilter, closed_loop
 from pms.composite import CompositeDesign, design_composite, design_pid_notch, simulate_closed_loop
+from pms.discretize import discretize, feedforward_filters, group_delay_samples
 from pms.experiments import reproduce
 from pms.hysteresis import Preisach, PreisachInverse
+from pms.plant import PMSModel
 
 __version__ = _core.__version__
 
 __all__ = [
     "CompositeController",
     "CompositeDesign",
+    "PMSModel",
     "Plant",
     "Preisach",
     "PreisachInverse",
@@ -24,6 +27,9 @@ __all__ = [
     "closed_loop",
     "design_composite",
     "design_pid_notch",
+    "discretize",
+    "feedforward_filters",
+    "group_delay_samples",
     "reproduce",
     "simulate_closed_loop",
 ]
