@@ -205,6 +205,8 @@ class Report:
     paper_rms_um: dict[str, float]
     eq27: Any = None
     identification: dict[str, Any] | None = None
+    feedback_designs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    prefilters: dict[str, dict[str, Any]] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     figures: dict[str, str] = field(default_factory=dict)
     elapsed_s: float = 0.0
@@ -356,7 +358,8 @@ def reproduce(
     rows: list[dict[str, Any]] = []
     designs: dict[str, dict[str, Any]] = {}
     results: dict[tuple[str, str], ClosedLoopResult] = {}
-    sens: dict[str, CompositeDesign] = {}  # for the sensitivity figure
+    sens: dict[str, CompositeDesign] = {}  # one controller per distinct feedback design
+    prefilters: dict[str, dict[str, Any]] = {}
     for sc in SCENARIOS.values():
         corner, inverse, prefilter = ff(sc)
         # The reference is known beyond the run (as a planned trajectory is), so the preview
@@ -376,9 +379,17 @@ def reproduce(
             summary["F_gain_at_scenario"] = float(ctrl.prefilter_gain(sc.reference_hz)[0])
             designs[f"{sc.name}/{name}"] = summary
             if name in ("composite", "pid_notch") and sc.name == "sine600":
-                sens["paper weights (H∞)" if name == "composite" else name] = ctrl
+                sens["H∞, paper weights" if name == "composite" else "PID + notch"] = ctrl
             if name == "composite_ref":
-                sens[f"reference-aware, {sc.reference_hz:g} Hz"] = ctrl
+                sens[f"H∞, reference-aware {sc.reference_hz:g} Hz"] = ctrl
+            if name == "feedforward":
+                prefilters[sc.name] = {
+                    "corner_hz": corner,
+                    "gain_at_reference": summary["F_gain_at_scenario"],
+                    "reference_hz": sc.reference_hz,
+                    "preview_samples": ctrl.preview,
+                    "group_delay_ms": 1e3 * ctrl.group_delay_s,
+                }
 
     eq27 = None
     try:
@@ -400,6 +411,8 @@ def reproduce(
         paper_rms_um=dict(PAPER_RMS_UM),
         eq27=eq27,
         identification=ident_info,
+        feedback_designs={label: _feedback_summary(c) for label, c in sens.items()},
+        prefilters=prefilters,
         notes=_notes(designs),
         results=results,
     )
@@ -456,6 +469,32 @@ def _make_controller(
     return ctrl
 
 
+def _feedback_summary(ctrl: CompositeDesign) -> dict[str, Any]:
+    """|S| at the scenario frequencies and the design's own figures, for the report."""
+    out = {
+        "S_20Hz": float(ctrl.sensitivity(20.0)[0]),
+        "S_600Hz": float(ctrl.sensitivity(600.0)[0]),
+        "k_h_um_per_V": ctrl.k_h,
+    }
+    for key in (
+        "gamma",
+        "mu_peak",
+        "design_gm",
+        "design_pm",
+        "design_crossover_hz",
+        "robustly_stable",
+        "method",
+        "kp",
+        "ki",
+        "kd",
+        "gain_margin",
+        "phase_margin_deg",
+    ):
+        if key in ctrl.info:
+            out[key] = ctrl.info[key]
+    return out
+
+
 def _notes(designs: dict[str, dict[str, Any]]) -> list[str]:
     """What the table means, and what we corrected in the paper."""
     s600_paper = designs.get("sine600/composite", {}).get("S_600Hz")
@@ -463,9 +502,10 @@ def _notes(designs: dict[str, dict[str, Any]]) -> list[str]:
     notes = []
     if s600_paper is not None and s600_ref is not None:
         notes.append(
-            f"With the paper's weights (eqs. 25–26) |S(j2π·600 Hz)| = {s600_paper:.2f}: above 600 "
-            "Hz-ish the feedback amplifies whatever the feed-forward gets wrong. The reference-"
-            f"aware weight (a lightly damped resonant term at the reference) gives {s600_ref:.3f}."
+            f"With the paper's weights (eqs. 25–26) |S(j2π·600 Hz)| = {s600_paper:.2f} > 1: at the "
+            "600 Hz reference that feedback amplifies whatever the feed-forward gets wrong. The "
+            "reference-aware weight (a lightly damped resonant term at the reference frequency, "
+            f"the internal-model principle) gives |S(j2π·600 Hz)| = {s600_ref:.3f}."
         )
     notes += [
         "Eq. (2): ξ_n1 = (1/(2R_V))·√(L_V/C_V); the paper prints √(L_V C_V).",
@@ -484,5 +524,11 @@ def _notes(designs: dict[str, dict[str, Any]]) -> list[str]:
             "plant in series with that inverse really produces, so e = F r − y measures the truth."
         ),
         "The bench is not the design model: see the bench section for what differs.",
+        (
+            "Feedback inside the hysteresis inverse (composite_inner) sees Γ∘Γ̂⁻¹ ≈ 1 in front of G, "
+            "so its loop gain does not collapse after each reversal of u, where a Preisach "
+            "operator's local slope drops towards zero; the outer variant's K acts through that "
+            "slope and recovers more slowly after each step."
+        ),
     ]
     return notes

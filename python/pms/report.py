@@ -68,6 +68,9 @@ def report_dict(report: Any) -> dict[str, Any]:
             "method": report.method,
             "design_model": report.design_model,
             "bench": report.bench,
+            "feedback_designs": report.feedback_designs,
+            "prefilters": report.prefilters,
+            "identification": report.identification,
             "designs": report.designs,
             "eq27": report.eq27,
             "notes": report.notes,
@@ -86,17 +89,39 @@ def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
 def _eq27_lines(eq27: Any) -> list[str]:
     if eq27 is None:
         return ["(the eq. 27 cross-check is not available in this build)"]
-    if isinstance(eq27, dict):
-        lines = []
-        for key, val in eq27.items():
-            if isinstance(val, dict):
-                lines.append(
-                    f"- **{key}**: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in val.items())
-                )
-            else:
-                lines.append(f"- **{key}**: {_fmt(val)}")
-        return lines
-    return [f"    {eq27}"]
+    if not isinstance(eq27, dict):
+        return [f"    {eq27}"]
+    lines = []
+    units = {"um": "y in µm", "m": "y in metres"}
+    loops = {k: v for k, v in eq27.items() if isinstance(v, dict)}
+    if loops:
+        keys = ["stable", "gm", "pm", "crossover_hz", "S_20hz", "S_600hz", "L_20hz"]
+        rows = [[units.get(k, k)] + [_fmt(v.get(c)) for c in keys] for k, v in loops.items()]
+        lines += _md_table(
+            [
+                "K27 closed around",
+                "stable",
+                "gain margin",
+                "phase margin (°)",
+                "crossover (Hz)",
+                "abs S(20 Hz)",
+                "abs S(600 Hz)",
+                "abs L(20 Hz)",
+            ],
+            rows,
+        )
+    for k, v in eq27.items():
+        if not isinstance(v, dict):
+            lines.append(f"- {k}: {_fmt(v)}")
+    lines += [
+        "",
+        (
+            "The paper's printed K (eq. 27) is a cross-check, not a target: with y in µm the loop is "
+            "unstable; with y in metres it is stable but its gain margin is near 1.1 and it has "
+            "almost no gain at 20 Hz, so it cannot deliver the reported tracking."
+        ),
+    ]
+    return lines
 
 
 def report_markdown(report: Any) -> str:
@@ -147,43 +172,74 @@ def report_markdown(report: Any) -> str:
             f"- **{sc}**: best composite `{best['controller']}` {best['rms_um']:.3f} µm RMS; "
             f"the paper reports {paper:.2f} µm."
         )
-    L += ["", "## Designs: sensitivity of the feedback and the pre-filter", ""]
-    drows = []
-    for key, d in report.designs.items():
-        if key.startswith("_"):
-            continue
-        drows.append(
+    L += ["", "## Feedback designs: sensitivity at the reference frequencies", ""]
+    frows = []
+    for label, d in report.feedback_designs.items():
+        rs = d.get("robustly_stable")
+        frows.append(
             [
-                key,
+                label,
                 _fmt(d.get("S_20Hz")),
                 _fmt(d.get("S_600Hz")),
-                _fmt(d.get("F_gain_at_scenario")),
-                _fmt(d.get("prefilter_hz"), 0),
                 _fmt(d.get("gamma")),
                 _fmt(d.get("mu_peak")),
-                str(d.get("preview_samples", "")),
+                _fmt(d.get("design_gm", d.get("gain_margin"))),
+                _fmt(d.get("design_pm", d.get("phase_margin_deg")), 1),
+                "—" if rs is None else _fmt(bool(rs)),
             ]
         )
     L += _md_table(
         [
-            "scenario/controller",
+            "feedback",
             "abs S(20 Hz)",
             "abs S(600 Hz)",
-            "abs F(f_ref)",
-            "F corner (Hz)",
             "γ",
             "µ peak",
-            "preview (samples)",
+            "gain margin",
+            "phase margin (°)",
+            "stable over the hysteresis sector",
         ],
-        drows,
+        frows,
     )
     L += [
         "",
         (
-            "|S| = |1/(1 + k_h G K)| on the design model (1 without feedback). With the paper's weights "
-            "|S| exceeds 1 near 600 Hz, so that feedback amplifies the feed-forward error there; the "
-            "reference-aware design (`composite_ref`) puts a resonant term at the reference frequency "
-            "into the sensitivity weight."
+            "|S| = |1/(1 + k_h G K)| on the design model. With the paper's weights |S| exceeds 1 near "
+            "600 Hz, so that feedback amplifies the feed-forward error there; the reference-aware "
+            "design (`composite_ref`) adds a resonant term at the reference frequency to the "
+            "sensitivity weight. Margins and µ are the synthesis' own (µ < 1: robust performance)."
+        ),
+        "",
+        "## Pre-filters F",
+        "",
+    ]
+    prow = [
+        [
+            sc,
+            _fmt(d["corner_hz"], 0),
+            _fmt(d["reference_hz"], 0),
+            _fmt(d["gain_at_reference"]),
+            str(d["preview_samples"]),
+            _fmt(d["group_delay_ms"]),
+        ]
+        for sc, d in report.prefilters.items()
+    ]
+    L += _md_table(
+        [
+            "scenario",
+            "corner (Hz)",
+            "reference (Hz)",
+            "abs F(f_ref)",
+            "preview (samples)",
+            "group delay (ms)",
+        ],
+        prow,
+    )
+    L += [
+        "",
+        (
+            "F keeps ≥ 0.95 of the reference at its frequency; the preview advances the known "
+            "reference by F's group delay."
         ),
         "",
         "## The paper's printed controller, eq. (27)",
@@ -197,7 +253,17 @@ def report_markdown(report: Any) -> str:
     )
     L.append("")
     for k, v in report.bench.items():
-        L.append(f"- {k}: {_fmt(v) if not isinstance(v, list | dict) else v}")
+        if isinstance(v, list):
+            v = ", ".join(f"{x:.4g}" for x in v)
+        elif isinstance(v, dict):
+            v = ", ".join(f"{a} {b:+.0%}" for a, b in v.items())
+        elif isinstance(v, float):
+            v = f"{v:.6g}"
+        L.append(f"- {k}: {v}")
+    if report.identification:
+        L += ["", "## Identification of the bench", "", "```"]
+        L += str(report.identification.get("summary", "")).splitlines()
+        L += ["```"]
     L += ["", "## Notes: what we corrected in the paper", ""]
     L += [f"- {n}" for n in report.notes]
     if report.figures:
