@@ -285,3 +285,19 @@ def test_u_never_leaves_the_amplifier_range(model, bench, paper_feedback, ff, le
         res = C.simulate_closed_loop(bench, ctrl, r, FS, seed=2)
     assert np.all(np.isfinite(res.u)) and np.all(np.isfinite(res.y))
     assert res.u.min() >= bench.u_min and res.u.max() <= bench.u_max
+
+
+def test_discrete_loop_radius_matches_python_control(model):
+    import control as ct
+
+    ctrl = C.design_composite(model, FS, feedforward=False, feedback="pid_notch")
+    Ap, Bp, Cp, Dp = model.zoh_matrices(FS)
+    G = ct.ss(Ap, Bp, Cp, Dp, 1 / FS)
+    num, den = sg.sos2tf(ctrl.feedback.sos)
+    Kd = ct.tf(num, den, 1 / FS)
+    k_lo, k_hi = ctrl.sector()
+    for k in (k_lo, 0.5 * (k_lo + k_hi), k_hi, 4 * k_hi):
+        ref = np.max(np.abs(ct.poles(ct.feedback(k * G * Kd, 1))))
+        assert ctrl.discrete_loop_radius(k) == pytest.approx(ref, abs=1e-9)
+    assert ctrl.summary()["discrete_stable_over_sector"]
+    assert ctrl.discrete_loop_radius(20 * k_hi) > 1  # the check can fail: high gain destabilises

@@ -272,6 +272,32 @@ class CompositeDesign:
         f = np.atleast_1d(np.asarray(f_hz, dtype=float))
         return np.abs(_discrete_gain(self.prefilter, f, self.fs))
 
+    def sector(self) -> tuple[float, float]:
+        """The hysteresis gain sector [k_min, k_max] (µm/V) the feedback must be stable over."""
+        hg = getattr(self.feedback_design, "hysteresis", None)
+        if hg is not None and hasattr(hg, "k_min"):
+            return float(hg.k_min), float(hg.k_max)
+        return 0.7 * self.k_h, 1.3 * self.k_h
+
+    def discrete_loop_radius(self, gain: float) -> float:
+        """Spectral radius of the sampled loop: ZOH of gain·G with the discrete feedback as run
+        (< 1: stable). In the inner variant the feedback's k_h is divided out again."""
+        if self.feedback is None:
+            raise ValueError(f"{self.name} has no feedback")
+        Ap, Bp, Cp, _ = (np.asarray(m, dtype=float) for m in self.model.zoh_matrices(self.fs))
+        Ak, Bk, Ck, Dk = _filter_ss(self.feedback)
+        g = gain / self.k_h if self.variant == "inner" else gain
+        Bp = Bp.reshape(-1, 1) * g
+        Cp = Cp.reshape(1, -1)
+        n, m = Ap.shape[0], Ak.shape[0]
+        # u = Ck xk + Dk e, e = −Cp xp (y is read before u: no algebraic loop)
+        A = np.zeros((n + m, n + m))
+        A[:n, :n] = Ap - Bp @ (Dk * Cp)
+        A[:n, n:] = Bp @ Ck
+        A[n:, :n] = -Bk @ Cp
+        A[n:, n:] = Ak
+        return float(np.max(np.abs(np.linalg.eigvals(A))))
+
     def summary(self) -> dict[str, Any]:
         """JSON-friendly description of the design (for the report)."""
         out: dict[str, Any] = {
@@ -290,8 +316,42 @@ class CompositeDesign:
         }
         if self.reference_hz is not None:
             out["F_gain_at_reference"] = float(self.prefilter_gain(self.reference_hz)[0])
+        if self.feedback is not None:
+            k_lo, k_hi = self.sector()
+            radii = [self.discrete_loop_radius(k) for k in np.linspace(k_lo, k_hi, 7)]
+            out["sector_um_per_V"] = [k_lo, k_hi]
+            out["discrete_stable_over_sector"] = bool(max(radii) < 1.0)
+            out["discrete_max_pole_radius"] = float(max(radii))
         out.update(self.info)
         return out
+
+
+def _filter_ss(f: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(A, B (m×1), C (1×m), D) of a discrete SOS or state-space filter: SOS sections in series."""
+    if hasattr(f, "A"):
+        A, B, C = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (f.A, f.B, f.C))
+        return A, B.reshape(-1, 1), C.reshape(1, -1), float(np.asarray(f.D).reshape(-1)[0])
+    import scipy.signal as sg
+
+    A = np.zeros((0, 0))
+    B = np.zeros((0, 1))
+    C = np.zeros((1, 0))
+    D = 1.0
+    for row in np.asarray(f.sos, dtype=float):
+        a, b, c, d = sg.tf2ss(row[:3], row[3:])
+        a, b, c = np.atleast_2d(a), np.atleast_2d(b).reshape(-1, 1), np.atleast_2d(c).reshape(1, -1)
+        d = float(np.asarray(d).reshape(-1)[0])
+        # series: previous (A, B, C, D) feeds this section
+        n, m = A.shape[0], a.shape[0]
+        A2 = np.zeros((n + m, n + m))
+        A2[:n, :n] = A
+        A2[n:, :n] = b @ C
+        A2[n:, n:] = a
+        B = np.vstack([B, b * D])
+        C = np.hstack([d * C, c])
+        A = A2
+        D = d * D
+    return A, B, C, D
 
 
 def _check_prefilter_gain(prefilter: Any, fs: float, reference_hz: float, corner: float) -> float:

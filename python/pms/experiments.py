@@ -476,6 +476,9 @@ def _feedback_summary(ctrl: CompositeDesign) -> dict[str, Any]:
         "S_600Hz": float(ctrl.sensitivity(600.0)[0]),
         "k_h_um_per_V": ctrl.k_h,
     }
+    summary = ctrl.summary()
+    for key in ("sector_um_per_V", "discrete_stable_over_sector", "discrete_max_pole_radius"):
+        out[key] = summary[key]
     for key in (
         "gamma",
         "mu_peak",

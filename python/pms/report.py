@@ -110,6 +110,7 @@ def _eq27_lines(eq27: Any) -> list[str]:
             ],
             rows,
         )
+    lines.append("")
     for k, v in eq27.items():
         if not isinstance(v, dict):
             lines.append(f"- {k}: {_fmt(v)}")
@@ -174,8 +175,10 @@ def report_markdown(report: Any) -> str:
         )
     L += ["", "## Feedback designs: sensitivity at the reference frequencies", ""]
     frows = []
-    for label, d in report.feedback_designs.items():
-        rs = d.get("robustly_stable")
+    order = sorted(report.feedback_designs, key=lambda k: ("PID" in k, "reference" in k, k))
+    for label in order:
+        d = report.feedback_designs[label]
+        rs = d.get("discrete_stable_over_sector")
         frows.append(
             [
                 label,
@@ -207,7 +210,9 @@ def report_markdown(report: Any) -> str:
             "|S| = |1/(1 + k_h G K)| on the design model. With the paper's weights |S| exceeds 1 near "
             "600 Hz, so that feedback amplifies the feed-forward error there; the reference-aware "
             "design (`composite_ref`) adds a resonant term at the reference frequency to the "
-            "sensitivity weight. Margins and µ are the synthesis' own (µ < 1: robust performance)."
+            "sensitivity weight. Margins and µ are the synthesis' own (µ < 1: robust performance); the "
+            "last column checks the loop as it runs (ZOH plant, discretised K) for every static "
+            "hysteresis gain in the sector [k_min, k_max] derived from the Preisach model."
         ),
         "",
         "## Pre-filters F",
