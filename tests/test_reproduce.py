@@ -117,3 +117,46 @@ def test_cli_reproduce_parser():
     reproduce_cli.add_parser(sub)
     args = parser.parse_args(["reproduce", "--out", "x", "--method", "mixsyn", "--nominal"])
     assert args.out == "x" and args.method == "mixsyn" and args.nominal
+
+
+def test_cli_reproduce_runs(tmp_path, capsys):
+    import argparse
+
+    from pms import reproduce_cli
+
+    parser = argparse.ArgumentParser()
+    reproduce_cli.add_parser(parser.add_subparsers(dest="command"))
+    out = tmp_path / "rep"
+    args = parser.parse_args(
+        [
+            "reproduce",
+            "--out",
+            str(out),
+            "--method",
+            "mixsyn",
+            "--nominal",
+            "--no-figures",
+            "--duration-scale",
+            "0.3",
+        ]
+    )
+    assert reproduce_cli.run(args) == 0
+    captured = capsys.readouterr()
+    assert "0.19" in captured.out and "0.78" in captured.out
+    assert "best composite" in captured.out
+    assert "running sine600" in captured.err  # progress goes to stderr
+    rows = json.loads((out / "report.json").read_text())["rows"]
+    assert len(rows) == len(X.SCENARIOS) * len(X.CONTROLLERS)
+    assert (out / "report.md").exists()
+
+
+def test_cli_rejects_bad_rate(tmp_path, capsys):
+    import argparse
+
+    from pms import reproduce_cli
+
+    parser = argparse.ArgumentParser()
+    reproduce_cli.add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["reproduce", "--out", str(tmp_path), "--fs", "-5", "--nominal"])
+    assert reproduce_cli.run(args) == 2
+    assert "fs" in capsys.readouterr().err

@@ -30,6 +30,7 @@ import numpy as np
 from pms.composite import (
     ClosedLoopResult,
     CompositeDesign,
+    _check_fs,
     design_composite,
     design_feedforward,
     design_pid_notch,
@@ -319,6 +320,7 @@ def reproduce(
     progress: called with a short message at each stage (the CLI prints them).
     """
     t_start = time.perf_counter()
+    fs = _check_fs(fs)
     say = progress if progress is not None else (lambda msg: None)
     if not (duration_scale > 0 and np.isfinite(duration_scale)):
         raise ValueError(f"duration_scale must be positive, got {duration_scale}")
