@@ -113,10 +113,14 @@ def plot_voltage(
     w = _window(res_best, periods, f_hz)
     t_ms = 1e3 * res_best.t[w]
     fig, ax = _figure()
-    for name in ("feedforward", "feedback", best):
+    for name in ("feedback", "feedforward", best):
         res = report.results.get((scenario, name))
-        if res is not None:
-            ax.plot(t_ms, res.u[w], label=f"u, {name}", **_STYLE[name])
+        if res is None:
+            continue
+        style = dict(_STYLE[name])
+        if name == "feedforward":  # broad and dashed: the composite's u lies close to it
+            style.update(lw=2.4, ls="--", alpha=0.8)
+        ax.plot(t_ms, res.u[w], label=f"u, {name}", **style)
     u_min, u_max = report.bench["u_min_V"], report.bench["u_max_V"]
     ax.axhline(u_max, color="k", ls=":", lw=0.8, label=f"amplifier limits {u_min:g} / {u_max:g} V")
     ax.axhline(u_min, color="k", ls=":", lw=0.8)
