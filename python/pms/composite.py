@@ -51,11 +51,6 @@ MIN_PREFILTER_GAIN = 0.95
 # small helpers on the design model
 
 
-def _core_of(obj: Any) -> Any:
-    """The ``pms._core`` object behind a Python wrapper (or the object itself)."""
-    return getattr(obj, "_core", obj)
-
-
 def travel(hysteresis: Any) -> tuple[float, float]:
     """Output range of Γ (µm): its value with all relays down and all relays up."""
     lo, hi = hysteresis.output_range
@@ -91,10 +86,10 @@ def _discrete_gain(filt: Any, f_hz: np.ndarray, fs: float) -> np.ndarray:
 
 
 def choose_prefilter_hz(reference_hz: float | None) -> float:
-    """F's corner for a reference at ``reference_hz``: 1.5 f_ref, never below the default.
+    """Where the search for F's corner starts: 1.5 f_ref, never below the default.
 
-    A relative-degree-5 low-pass at 1.5 f_ref keeps ≥ 0.95 of the reference (``design_composite``
-    checks the gain of the F it really builds and raises the corner if needed).
+    ``design_feedforward`` raises it in 10 % steps until the F it really builds (a Bessel
+    low-pass times the ZPETC's zero-phase roll-off) keeps ≥ 0.95 of the reference.
     """
     if reference_hz is None:
         return DEFAULT_PREFILTER_HZ
@@ -516,10 +511,10 @@ def design_composite(
             raise ValueError(f"preview must be ≥ 0 samples, got {preview}")
 
     core = _core.CompositeController(
-        prefilter=_core_of(prefilter),
-        inverse_filter=_core_of(inv) if inv is not None else None,
-        hysteresis_inverse=_core_of(hyst_inv) if hyst_inv is not None else None,
-        feedback=_core_of(fb_filter) if fb_filter is not None else None,
+        prefilter=prefilter,
+        inverse_filter=inv if inv is not None else None,
+        hysteresis_inverse=hyst_inv if hyst_inv is not None else None,
+        feedback=fb_filter if fb_filter is not None else None,
         u_min=float(model.u_min),
         u_max=float(model.u_max),
         inner=variant == "inner",
@@ -647,14 +642,13 @@ def _check_fs(fs: Any) -> float:
 
 
 def bench_plant(bench: Any, fs: float) -> Any:
-    """The Rust ``Plant`` that simulates ``bench`` (a ``PMSModel``) at fs."""
+    """The Rust ``Plant`` (at rest) that simulates ``bench`` (a ``PMSModel``) at fs."""
     plant = bench.discrete_plant(fs)
-    if type(plant).__name__ == "Plant" and hasattr(plant, "apply"):
-        return _core_of(plant)
-    hysteresis, linear = plant[0], plant[1]
-    return _core.Plant(
-        _core_of(hysteresis), _core_of(linear), float(bench.u_min), float(bench.u_max)
-    )
+    if not isinstance(plant, _core.Plant):
+        raise ValueError(
+            f"bench.discrete_plant() must give a pms.Plant, got {type(plant).__name__}"
+        )
+    return plant
 
 
 def simulate_closed_loop(
