@@ -645,7 +645,7 @@ def bench_plant(bench: Any, fs: float) -> Any:
     """The Rust ``Plant`` (at rest) that simulates ``bench`` (a ``PMSModel``) at fs."""
     plant = bench.discrete_plant(fs)
     if not isinstance(plant, _core.Plant):
-        raise ValueError(
+        raise ValueError(  # noqa: TRY004 - the library reports all bad input as ValueError
             f"bench.discrete_plant() must give a pms.Plant, got {type(plant).__name__}"
         )
     return plant
