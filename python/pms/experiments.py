@@ -63,6 +63,7 @@ CONTROLLERS = (
     "composite",
     "composite_inner",
     "composite_ref",
+    "composite_inner_ref",
 )
 
 
@@ -461,6 +462,15 @@ def _make_controller(
         ctrl = design_composite(
             model,
             fs,
+            reference_hz=sc.reference_hz,
+            feedback_design=hinf(sc.reference_hz),
+            **common,
+        )
+    elif name == "composite_inner_ref":
+        ctrl = design_composite(
+            model,
+            fs,
+            variant="inner",
             reference_hz=sc.reference_hz,
             feedback_design=hinf(sc.reference_hz),
             **common,

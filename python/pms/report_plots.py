@@ -38,6 +38,7 @@ _STYLE = {
     "composite": {"color": "tab:red", "lw": 1.0},
     "composite_inner": {"color": "tab:brown", "lw": 1.0},
     "composite_ref": {"color": "tab:blue", "lw": 1.4},
+    "composite_inner_ref": {"color": "tab:cyan", "lw": 1.4},
 }
 
 
