@@ -94,7 +94,7 @@ def plot_tracking(
 
     composites = tuple(
         c
-        for c in ("composite", "composite_inner", "composite_ref")
+        for c in ("composite", "composite_inner", "composite_ref", "composite_inner_ref")
         if (scenario, c) in report.results
     )
     errors(ax2, ("feedforward", *composites))
