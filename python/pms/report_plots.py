@@ -92,10 +92,11 @@ def plot_tracking(
         ax.legend(loc="upper right", fontsize=8, ncol=2)
         ax.grid(alpha=0.3)
 
+    # the paper's composite, the reference-aware one and the best one (without repeats)
     composites = tuple(
-        c
-        for c in ("composite", "composite_inner", "composite_ref", "composite_inner_ref")
-        if (scenario, c) in report.results
+        dict.fromkeys(
+            c for c in ("composite", "composite_ref", best) if (scenario, c) in report.results
+        )
     )
     errors(ax2, ("feedforward", *composites))
     ax2.set_title("tracking error: feed-forward and composite controllers", fontsize=9)
