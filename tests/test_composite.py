@@ -253,6 +253,10 @@ def test_bad_design_arguments(model):
         C.design_composite(model, FS, feedforward=False, feedback=None)
     with pytest.raises(ValueError, match="reference_hz"):
         C.design_composite(model, FS, feedback=None, reference_hz=FS)
+    with pytest.raises(ValueError, match="feedback"):
+        C.design_composite(model, FS, feedback="lqg")
+    with pytest.raises(ValueError, match="fs"):
+        C.design_pid_notch(model, -1.0)
 
 
 def test_reference_outside_travel_is_clamped_with_warning(composite, bench):

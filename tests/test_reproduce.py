@@ -160,3 +160,14 @@ def test_cli_rejects_bad_rate(tmp_path, capsys):
     args = parser.parse_args(["reproduce", "--out", str(tmp_path), "--fs", "-5", "--nominal"])
     assert reproduce_cli.run(args) == 2
     assert "fs" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_full_reproduce_meets_the_targets(tmp_path):
+    """The main job as the CLI runs it (identified design, D-K): the issue's targets."""
+    report = X.reproduce(out=tmp_path, seed=0)
+    for sc, target in (("square20", 0.19), ("sine600", 0.3)):
+        best = report.best_composite(sc)["rms_um"]
+        assert best <= target
+        assert best < report.row(sc, "feedforward")["rms_um"]
+        assert best < report.row(sc, "feedback")["rms_um"]
