@@ -24,14 +24,14 @@ def _fmt(x: Any, nd: int = 3) -> str:
 def format_table(report: Any) -> str:
     """The RMS table as fixed-width text (what the CLI prints), the paper's numbers beside."""
     head = (
-        f"{'scenario':<10} {'controller':<16} {'RMS e (µm)':>11} {'peak |e| (µm)':>14} "
+        f"{'scenario':<10} {'controller':<20} {'RMS e (µm)':>11} {'peak |e| (µm)':>14} "
         f"{'ampl. (µm)':>11} {'paper (µm)':>11}"
     )
     lines = [head, "-" * len(head)]
     for r in report.rows:
         paper = report.paper_rms_um.get(r["scenario"]) if r["controller"] == "composite" else None
         lines.append(
-            f"{r['scenario']:<10} {r['controller']:<16} {r['rms_um']:>11.3f} "
+            f"{r['scenario']:<10} {r['controller']:<20} {r['rms_um']:>11.3f} "
             f"{r['peak_um']:>14.3f} {r['amplitude_um']:>11.2f} "
             f"{(f'{paper:.2f}' if paper is not None else ''):>11}"
         )
