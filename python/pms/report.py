@@ -200,7 +200,7 @@ def report_markdown(report: Any) -> str:
             "µ peak",
             "gain margin",
             "phase margin (°)",
-            "stable over the hysteresis sector",
+            "sampled loop stable over the hysteresis sector",
         ],
         frows,
     )

@@ -19,8 +19,9 @@ from .hinf import as_statespace
 __all__ = ["to_discrete"]
 
 
-def to_discrete(K, fs: float, method: str = "tustin", prewarp_hz: float | None = None, *,
-                form: str = "sos"):
+def to_discrete(
+    K, fs: float, method: str = "tustin", prewarp_hz: float | None = None, *, form: str = "sos"
+):
     """Discretise a continuous SISO controller at ``fs`` Hz into a Rust-backed filter.
 
     Parameters
@@ -49,15 +50,19 @@ def to_discrete(K, fs: float, method: str = "tustin", prewarp_hz: float | None =
         if method != "tustin":
             raise ValueError("prewarp_hz only applies to method='tustin'")
         if not (np.isfinite(prewarp_hz) and 0 < prewarp_hz < fs / 2):
-            raise ValueError(f"prewarp_hz must be in (0, fs/2) = (0, {fs / 2:g}), "
-                             f"got {prewarp_hz!r}")
+            raise ValueError(
+                f"prewarp_hz must be in (0, fs/2) = (0, {fs / 2:g}), got {prewarp_hz!r}"
+            )
         kw["prewarp_frequency"] = 2 * np.pi * prewarp_hz
     Kd = control.sample_system(K, 1.0 / fs, method=method, **kw)
     if form == "ss":
-        return StateSpaceFilter(np.asarray(Kd.A, float), np.asarray(Kd.B, float),
-                                np.asarray(Kd.C, float), np.asarray(Kd.D, float))
-    z, p, k = signal.ss2zpk(np.asarray(Kd.A), np.asarray(Kd.B), np.asarray(Kd.C),
-                            np.asarray(Kd.D))
+        return StateSpaceFilter(
+            np.asarray(Kd.A, float),
+            np.asarray(Kd.B, float),
+            np.asarray(Kd.C, float),
+            np.asarray(Kd.D, float),
+        )
+    z, p, k = signal.ss2zpk(np.asarray(Kd.A), np.asarray(Kd.B), np.asarray(Kd.C), np.asarray(Kd.D))
     z = z[np.isfinite(z)]
     if len(p) == 0:
         sos = np.array([[float(k), 0.0, 0.0, 1.0, 0.0, 0.0]])

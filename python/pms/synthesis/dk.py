@@ -53,9 +53,16 @@ def freqresp(sys, omega) -> np.ndarray:
     return Ch @ X + D
 
 
-def closed_loop_mu(P, K, blocks, omega, *, nmeas: int | None = None,
-                   ncon: int | None = None, check_stability: bool = True
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def closed_loop_mu(
+    P,
+    K,
+    blocks,
+    omega,
+    *,
+    nmeas: int | None = None,
+    ncon: int | None = None,
+    check_stability: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
     """µ upper bound of F_l(P, K) over ``omega`` (rad/s): returns (mu, D-scales).
 
     ``nmeas``/``ncon`` default to K's input/output counts. µ on the jω axis only certifies a
@@ -119,7 +126,7 @@ def _n_first(order):
 
 
 def _logmag(theta, w, order):
-    w2 = w ** 2
+    w2 = w**2
     out = np.full_like(w, theta[0])
     i = 1
     if _n_first(order):
@@ -127,8 +134,10 @@ def _logmag(theta, w, order):
         out += 0.5 * (np.log(w2 + z * z) - np.log(w2 + p * p))
         i = 3
     for _ in range(order // 2):
-        b1, b0, a1, a0 = np.exp(theta[i:i + 4])
-        out += 0.5 * (np.log((b0 - w2) ** 2 + (b1 * w) ** 2) - np.log((a0 - w2) ** 2 + (a1 * w) ** 2))
+        b1, b0, a1, a0 = np.exp(theta[i : i + 4])
+        out += 0.5 * (
+            np.log((b0 - w2) ** 2 + (b1 * w) ** 2) - np.log((a0 - w2) ** 2 + (a1 * w) ** 2)
+        )
         i += 4
     return out
 
@@ -141,7 +150,7 @@ def _polys(theta, order):
         num, den = np.polymul(num, [1.0, z]), np.polymul(den, [1.0, p])
         i = 3
     for _ in range(order // 2):
-        b1, b0, a1, a0 = np.exp(theta[i:i + 4])
+        b1, b0, a1, a0 = np.exp(theta[i : i + 4])
         num, den = np.polymul(num, [1.0, b1, b0]), np.polymul(den, [1.0, a1, a0])
         i += 4
     return num, den
@@ -187,7 +196,7 @@ def fit_scale(omega, d, *, max_order: int = 4, weight=None, tol: float = 0.05) -
     if d.shape != w.shape or not np.all(np.isfinite(d)) or np.any(d <= 0):
         raise ValueError("d must be finite, positive and of the same shape as omega")
     wt = np.ones_like(w) if weight is None else np.asarray(weight, float)
-    wt = wt / np.sqrt(np.mean(wt ** 2))
+    wt = wt / np.sqrt(np.mean(wt**2))
     target = np.log(d)
     lo, hi = np.log(w.min() / 100.0), np.log(w.max() * 100.0)
 
@@ -197,7 +206,7 @@ def fit_scale(omega, d, *, max_order: int = 4, weight=None, tol: float = 0.05) -
     def rms(theta, n):
         return float(np.sqrt(np.mean(resid(theta, n) ** 2)))
 
-    theta = np.array([np.average(target, weights=wt ** 2)])
+    theta = np.array([np.average(target, weights=wt**2)])
     n = 0
     best, best_err = (theta, 0), rms(theta, 0)
     while best_err > tol and n < max_order:
@@ -207,8 +216,7 @@ def fit_scale(omega, d, *, max_order: int = 4, weight=None, tol: float = 0.05) -
         lb, ub = _bounds(n + 1, lo, hi)
         for split in (1.0, -1.0, 0.2, -0.2):  # zero above / below the pole, far or near
             t0 = np.clip(_grow(theta, n, ws, split), lb + 1e-9, ub - 1e-9)
-            sol = least_squares(resid, t0, args=(n + 1,), bounds=(lb, ub),
-                                max_nfev=100 * (n + 2))
+            sol = least_squares(resid, t0, args=(n + 1,), bounds=(lb, ub), max_nfev=100 * (n + 2))
             cand.append(sol.x)
         n += 1
         theta = min(cand, key=lambda t: rms(t, n))
@@ -253,10 +261,22 @@ class DKResult:
     converged: bool = False
 
 
-def dk_iteration(P, *, nmeas: int, ncon: int, blocks, omega, max_iter: int = 10,
-                 d_order: int = 4, fit_tol: float = 0.02, gamma_rel: float = 1.002,
-                 stall_tol: float = 0.005, patience: int = 2, progress: bool = True,
-                 post=None) -> DKResult:
+def dk_iteration(
+    P,
+    *,
+    nmeas: int,
+    ncon: int,
+    blocks,
+    omega,
+    max_iter: int = 10,
+    d_order: int = 4,
+    fit_tol: float = 0.02,
+    gamma_rel: float = 1.002,
+    stall_tol: float = 0.005,
+    patience: int = 2,
+    progress: bool = True,
+    post=None,
+) -> DKResult:
     """µ-synthesis by D-K iteration.
 
     Parameters
@@ -317,23 +337,36 @@ def dk_iteration(P, *, nmeas: int, ncon: int, blocks, omega, max_iter: int = 10,
             peak = np.inf
         improved = best is None or peak < best.mu_peak * (1.0 - stall_tol)
         if best is None or peak < best.mu_peak:
-            best = DKResult(K=K, mu_peak=peak, gamma=res.gamma, mu=mu, d_scales=d,
-                            fits=fits, history=history)
+            best = DKResult(
+                K=K, mu_peak=peak, gamma=res.gamma, mu=mu, d_scales=d, fits=fits, history=history
+            )
         # D step: fit each block's scale (the last is the reference, d = 1), weighted towards
         # the frequencies where µ is large, which are the ones the next K step must push down
         weight = _fit_weight(mu)
-        fits = [fit_scale(w, d[:, i], max_order=d_order, weight=weight, tol=fit_tol)
-                for i in range(len(blocks) - 1)]
+        fits = [
+            fit_scale(w, d[:, i], max_order=d_order, weight=weight, tol=fit_tol)
+            for i in range(len(blocks) - 1)
+        ]
         fits.append(ScaleFit.constant(1.0))
         Pd = _scale_plant(P, fits, blocks, nmeas, ncon)
         seconds = time.perf_counter() - t0
-        history.append({"iteration": it, "gamma": res.gamma, "mu_peak": peak,
-                        "order": K.nstates, "d_orders": [f.order for f in fits[:-1]],
-                        "seconds": seconds})
+        history.append(
+            {
+                "iteration": it,
+                "gamma": res.gamma,
+                "mu_peak": peak,
+                "order": K.nstates,
+                "d_orders": [f.order for f in fits[:-1]],
+                "seconds": seconds,
+            }
+        )
         if progress:
-            print(f"D-K {it:2d}: gamma = {res.gamma:.4f}  mu_peak = {peak:.4f}  "
-                  f"K order = {K.nstates:2d}  next D orders = {history[-1]['d_orders']}  "
-                  f"({seconds:.2f} s)", flush=True)
+            print(
+                f"D-K {it:2d}: gamma = {res.gamma:.4f}  mu_peak = {peak:.4f}  "
+                f"K order = {K.nstates:2d}  next D orders = {history[-1]['d_orders']}  "
+                f"({seconds:.2f} s)",
+                flush=True,
+            )
         stalls = 0 if improved else stalls + 1
         if not improved and it > 1 and (best.mu_peak < 1.0 or stalls >= patience):
             break

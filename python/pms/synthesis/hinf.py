@@ -26,13 +26,13 @@ __all__ = ["HinfResult", "as_statespace", "hinf", "lft_lower"]
 # SB10AD info codes → what they mean for the user's plant
 _STRUCTURAL = {
     1: "[A − jωI, B2; C1, D12] loses column rank on the jω axis (P12 has a zero on the imaginary "
-       "axis: e.g. a weight with a pole at s = 0; move it slightly into the left half plane)",
+    "axis: e.g. a weight with a pole at s = 0; move it slightly into the left half plane)",
     2: "[A − jωI, B1; C2, D21] loses row rank on the jω axis (P21 has a zero on the imaginary "
-       "axis: e.g. a weight with a pole at s = 0; move it slightly into the left half plane)",
+    "axis: e.g. a weight with a pole at s = 0; move it slightly into the left half plane)",
     3: "D12 does not have full column rank (the control input must reach the performance "
-       "outputs directly: add a control weight with a nonzero high-frequency gain)",
+    "outputs directly: add a control weight with a nonzero high-frequency gain)",
     4: "D21 does not have full row rank (every measurement needs direct exogenous noise: add a "
-       "noise weight with a nonzero high-frequency gain)",
+    "noise weight with a nonzero high-frequency gain)",
     5: "an SVD inside SB10AD did not converge",
     9: "det(I + Tu·D11hat·Ty·D22) is zero",
     10: "numerical problems estimating the singular values of the D11 partitions",
@@ -67,8 +67,9 @@ def as_statespace(sys, name: str = "P") -> control.StateSpace:
             f"got {type(sys).__name__}"
         )
     if control.isdtime(sys, strict=True):
-        raise ValueError(f"{name} is discrete-time (dt = {sys.dt}); a continuous-time system "
-                         "is required")
+        raise ValueError(
+            f"{name} is discrete-time (dt = {sys.dt}); a continuous-time system is required"
+        )
     for m, lbl in ((sys.A, "A"), (sys.B, "B"), (sys.C, "C"), (sys.D, "D")):
         if not np.all(np.isfinite(np.asarray(m, dtype=float))):
             raise ValueError(f"{name}.{lbl} contains non-finite entries (NaN or inf)")
@@ -85,11 +86,15 @@ def _check_partition(P, nmeas, ncon):
     if nmeas >= p:
         raise ValueError(f"nmeas = {nmeas} leaves no performance output (P has {p} outputs)")
     if m - ncon < nmeas:
-        raise ValueError(f"P has {m - ncon} exogenous inputs, fewer than nmeas = {nmeas} (D21 "
-                         "cannot have full row rank)")
+        raise ValueError(
+            f"P has {m - ncon} exogenous inputs, fewer than nmeas = {nmeas} (D21 "
+            "cannot have full row rank)"
+        )
     if p - nmeas < ncon:
-        raise ValueError(f"P has {p - nmeas} performance outputs, fewer than ncon = {ncon} (D12 "
-                         "cannot have full column rank)")
+        raise ValueError(
+            f"P has {p - nmeas} performance outputs, fewer than ncon = {ncon} (D12 "
+            "cannot have full column rank)"
+        )
     if n == 0:
         raise ValueError("P has no states; SB10AD needs a dynamic plant")
 
@@ -110,8 +115,9 @@ def _try(P, nmeas, ncon, gamma):
     return (control.ss(Ak, Bk, Ck, Dk), control.ss(Ac, Bc, Cc, Dc), rcond)
 
 
-def hinf(P, nmeas: int, ncon: int, *, gamma_rel: float = 1.05, gamma_max: float = 1e8,
-         rtol: float = 1e-3) -> HinfResult:
+def hinf(
+    P, nmeas: int, ncon: int, *, gamma_rel: float = 1.05, gamma_max: float = 1e8, rtol: float = 1e-3
+) -> HinfResult:
     """Suboptimal H∞ controller for the generalised plant P.
 
     Parameters
@@ -142,9 +148,9 @@ def hinf(P, nmeas: int, ncon: int, *, gamma_rel: float = 1.05, gamma_max: float 
     # SB10AD does not always report a rank-deficient D12 / D21 as such (it can end in "no
     # stabilising controller"), so check them here, with its tolerance √eps
     tol = np.sqrt(np.finfo(float).eps) * max(1.0, np.linalg.norm(Dm, 2))
-    if np.linalg.matrix_rank(Dm[: p - nmeas, m - ncon:], tol) < ncon:
+    if np.linalg.matrix_rank(Dm[: p - nmeas, m - ncon :], tol) < ncon:
         raise ValueError(f"H∞ synthesis: {_STRUCTURAL[3]}")
-    if np.linalg.matrix_rank(Dm[p - nmeas:, : m - ncon], tol) < nmeas:
+    if np.linalg.matrix_rank(Dm[p - nmeas :, : m - ncon], tol) < nmeas:
         raise ValueError(f"H∞ synthesis: {_STRUCTURAL[4]}")
     lo = 0.0
     hi = max(1.0, 2.0 * np.linalg.norm(D11, 2)) if D11.size else 1.0
@@ -172,8 +178,9 @@ def hinf(P, nmeas: int, ncon: int, *, gamma_rel: float = 1.05, gamma_max: float 
         gamma = hi
         sol = _try(P, nmeas, ncon, gamma)
     K, CL, rcond = sol
-    return HinfResult(K=K, CL=CL, gamma=float(gamma), gamma_opt=float(gamma_opt),
-                      rcond=np.asarray(rcond))
+    return HinfResult(
+        K=K, CL=CL, gamma=float(gamma), gamma_opt=float(gamma_opt), rcond=np.asarray(rcond)
+    )
 
 
 def lft_lower(P, K, nmeas: int, ncon: int) -> control.StateSpace:
@@ -181,8 +188,9 @@ def lft_lower(P, K, nmeas: int, ncon: int) -> control.StateSpace:
     P = as_statespace(P)
     K = as_statespace(K, "K")
     if K.ninputs != nmeas or K.noutputs != ncon:
-        raise ValueError(f"K must have {nmeas} inputs and {ncon} outputs, has {K.ninputs} and "
-                         f"{K.noutputs}")
+        raise ValueError(
+            f"K must have {nmeas} inputs and {ncon} outputs, has {K.ninputs} and {K.noutputs}"
+        )
     nw, nz = P.ninputs - ncon, P.noutputs - nmeas
     A, B, C, D = (np.asarray(x, float) for x in (P.A, P.B, P.C, P.D))
     B1, B2 = B[:, :nw], B[:, nw:]

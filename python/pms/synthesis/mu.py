@@ -183,8 +183,9 @@ def _minimise_general(Mk, row_blk, col_blk, nb, warm=None):
             x, best_x, best_f = xw, xw, fw
             stages = (128.0, None)
     for t in stages:
-        res = minimize(schatten, x, args=(t,), jac=True, method="BFGS",
-                       options={"maxiter": 200, "gtol": 1e-8})
+        res = minimize(
+            schatten, x, args=(t,), jac=True, method="BFGS", options={"maxiter": 200, "gtol": 1e-8}
+        )
         x = np.clip(res.x, -_XMAX, _XMAX)
         f = schatten(x, None)[0]
         if f < best_f:

@@ -71,9 +71,15 @@ def _branch_chords(u, y, min_du):
     return float(s.min()), float(s.max())
 
 
-def hysteresis_gain(H, u_min: float | None = None, u_max: float | None = None, *,
-                    min_excursion: float = 0.1, n_reversals: int = 24,
-                    n_points: int = 81) -> HysteresisGain:
+def hysteresis_gain(
+    H,
+    u_min: float | None = None,
+    u_max: float | None = None,
+    *,
+    min_excursion: float = 0.1,
+    n_reversals: int = 24,
+    n_points: int = 81,
+) -> HysteresisGain:
     """Gain sector of a Preisach operator over the operating range [u_min, u_max] (V).
 
     The branches examined are the two major-loop branches and the first-order reversal curves
@@ -92,8 +98,9 @@ def hysteresis_gain(H, u_min: float | None = None, u_max: float | None = None, *
     if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
         raise ValueError(f"operating range must satisfy u_min < u_max, got [{lo}, {hi}]")
     if not (0 < min_excursion < 1):
-        raise ValueError(f"min_excursion must be a fraction of the range in (0, 1), "
-                         f"got {min_excursion}")
+        raise ValueError(
+            f"min_excursion must be a fraction of the range in (0, 1), got {min_excursion}"
+        )
     span = hi - lo
     min_du = min_excursion * span
     Hc = H.copy()
@@ -112,22 +119,30 @@ def hysteresis_gain(H, u_min: float | None = None, u_max: float | None = None, *
         rise = np.linspace(lo, ur, n_points)
         fall = np.linspace(ur, lo, n_points)
         yy = run(np.concatenate([[lo], rise, fall[1:]]))[1:]
-        branches.append((fall, yy[n_points - 1:]))
+        branches.append((fall, yy[n_points - 1 :]))
         # fall to ur from the top, then the ascending reversal curve up to hi
         fall = np.linspace(hi, ur, n_points)
         rise = np.linspace(ur, hi, n_points)
         yy = run(np.concatenate([[hi], fall, rise[1:]]))[1:]
-        branches.append((rise, yy[n_points - 1:]))
+        branches.append((rise, yy[n_points - 1 :]))
     for bu, by in branches:
         a, b = _branch_chords(bu, by, min_du)
         kmin, kmax = min(kmin, a), max(kmax, b)
     if not (np.isfinite(kmin) and kmin > 0):
-        raise ValueError("the hysteresis has a non-positive chord slope over the operating "
-                         f"range (k_min = {kmin}); it cannot be modelled as a gain sector")
+        raise ValueError(
+            "the hysteresis has a non-positive chord slope over the operating "
+            f"range (k_min = {kmin}); it cannot be modelled as a gain sector"
+        )
     yl = run(np.array([lo, hi]))
     k_chord = float((yl[1] - yl[0]) / span)
-    return HysteresisGain(k_h=0.5 * (kmin + kmax), w_u=(kmax - kmin) / (kmax + kmin),
-                          k_min=kmin, k_max=kmax, k_chord=k_chord, min_excursion=min_du)
+    return HysteresisGain(
+        k_h=0.5 * (kmin + kmax),
+        w_u=(kmax - kmin) / (kmax + kmin),
+        k_min=kmin,
+        k_max=kmax,
+        k_chord=k_chord,
+        min_excursion=min_du,
+    )
 
 
 def _ss_parts(sys):
@@ -158,8 +173,12 @@ def piezo_plant(G, k_h: float, w_u, w1, w2, wr: float, wn: float) -> control.Sta
     Au, Bu, Cu, Du = _ss_parts(wu)
     ng, n1, n2, nu = Ag.shape[0], A1.shape[0], A2.shape[0], Au.shape[0]
     n = ng + n1 + n2 + nu
-    ig, i1, i2, iu = slice(0, ng), slice(ng, ng + n1), slice(ng + n1, ng + n1 + n2), \
-        slice(ng + n1 + n2, n)
+    ig, i1, i2, iu = (
+        slice(0, ng),
+        slice(ng, ng + n1),
+        slice(ng + n1, ng + n1 + n2),
+        slice(ng + n1 + n2, n),
+    )
     # input vector [wΔ, d, r, n, u]; plant input v = k_h (wΔ + u)
     Bv = k_h * np.array([[1.0, 0, 0, 0, 1.0]])
     # e_m = wr r − d − (Cg xg + Dg v) − wn n   (the measured error, what K and w1 see)
@@ -210,9 +229,15 @@ def loop_margins(G, K, k: float = 1.0) -> dict:
 
     s20, l20 = absS(20.0)
     s600, _ = absS(600.0)
-    return {"stable": stable, "gm": float(gm), "pm": float(pm),
-            "crossover_hz": float(wc / (2 * np.pi)) if np.isfinite(wc) else float("nan"),
-            "S_20hz": s20, "S_600hz": s600, "L_20hz": l20}
+    return {
+        "stable": stable,
+        "gm": float(gm),
+        "pm": float(pm),
+        "crossover_hz": float(wc / (2 * np.pi)) if np.isfinite(wc) else float("nan"),
+        "S_20hz": s20,
+        "S_600hz": s600,
+        "L_20hz": l20,
+    }
 
 
 def paper_w1():
@@ -232,7 +257,7 @@ def reference_weight(reference_hz: float, gain: float, zeta: float = 0.05):
     the reference, a resonance at ω_r (internal-model principle).
     """
     wr_ = 2 * np.pi * reference_hz
-    return control.tf([gain * 2 * zeta * wr_, 0.0], [1.0, 2 * zeta * wr_, wr_ ** 2])
+    return control.tf([gain * 2 * zeta * wr_, 0.0], [1.0, 2 * zeta * wr_, wr_**2])
 
 
 @dataclass
@@ -257,12 +282,26 @@ class FeedbackDesign:
     robust_stability: dict = field(default_factory=dict)
 
 
-def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=None,
-                    wr: float = 0.1, wn: float = 1e-4, reference_hz: float | None = None,
-                    reference_gain: float = 5.0, reference_zeta: float = 0.05,
-                    min_excursion: float = 0.25, simplify: bool = True, omega=None,
-                    max_iter: int = 8, d_orders=(2, 0), fast_hz: float = 1e4,
-                    progress: bool = False) -> FeedbackDesign:
+def design_feedback(
+    model,
+    *,
+    method: str = "dk",
+    order: int = 4,
+    w1=None,
+    w2=None,
+    wr: float = 0.1,
+    wn: float = 1e-4,
+    reference_hz: float | None = None,
+    reference_gain: float = 5.0,
+    reference_zeta: float = 0.05,
+    min_excursion: float = 0.25,
+    simplify: bool = True,
+    omega=None,
+    max_iter: int = 8,
+    d_orders=(2, 0),
+    fast_hz: float = 1e4,
+    progress: bool = False,
+) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
     Weights (defaults are the paper's eqs. 25–26 and §5.2):
@@ -315,8 +354,7 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
     if reference_hz is not None:
         if not (np.isfinite(reference_hz) and reference_hz > 0):
             raise ValueError(f"reference_hz must be a positive frequency, got {reference_hz!r}")
-        w1_design = control.tf(w1) + reference_weight(reference_hz, reference_gain,
-                                                       reference_zeta)
+        w1_design = control.tf(w1) + reference_weight(reference_hz, reference_gain, reference_zeta)
     P = piezo_plant(G_design, hg.k_h, hg.w_u, w1_design, w2, wr, wn)
     if omega is None:
         omega = np.logspace(np.log10(2 * np.pi * 0.01), np.log10(2 * np.pi * 1e4), 160)
@@ -326,15 +364,36 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
     designs = []  # (K_full, gamma, history, µ of K_full)
     if method == "dk":
         for d_order in d_orders:
-            res = dk_iteration(P, nmeas=1, ncon=1, blocks=PIEZO_BLOCKS, omega=omega,
-                               max_iter=max_iter, d_order=int(d_order), progress=progress)
+            res = dk_iteration(
+                P,
+                nmeas=1,
+                ncon=1,
+                blocks=PIEZO_BLOCKS,
+                omega=omega,
+                max_iter=max_iter,
+                d_order=int(d_order),
+                progress=progress,
+            )
             designs.append((res.K, res.gamma, res.history, res.mu_peak))
     else:
         r = hinf(P, 1, 1)
         mu_full = float(closed_loop_mu(P, r.K, PIEZO_BLOCKS, omega, check_stability=False)[0].max())
-        designs.append((r.K, r.gamma, [{"iteration": 1, "gamma": r.gamma, "mu_peak": mu_full,
-                                         "order": r.K.nstates, "seconds": float("nan")}],
-                        mu_full))
+        designs.append(
+            (
+                r.K,
+                r.gamma,
+                [
+                    {
+                        "iteration": 1,
+                        "gamma": r.gamma,
+                        "mu_peak": mu_full,
+                        "order": r.K.nstates,
+                        "seconds": float("nan"),
+                    }
+                ],
+                mu_full,
+            )
+        )
     # a higher D-scale order lowers µ of K_full but makes K_full harder to reduce: reduce each
     # design and keep the one whose *reduced* controller has the smallest µ
     best = None
@@ -347,10 +406,21 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
     gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
     rs = [loop_margins(G_full, K, k)["stable"] for k in gains]
     return FeedbackDesign(
-        K=K, K_full=K_full, k_h=hg.k_h, w_u=hg.w_u, hysteresis=hg, mu_peak=float(mu.max()),
-        mu_peak_full=float(mu_full), gamma=float(gamma), history=history, margins=margins,
+        K=K,
+        K_full=K_full,
+        k_h=hg.k_h,
+        w_u=hg.w_u,
+        hysteresis=hg,
+        mu_peak=float(mu.max()),
+        mu_peak_full=float(mu_full),
+        gamma=float(gamma),
+        history=history,
+        margins=margins,
         weights={"w1": w1_design, "w2": w2, "wr": wr, "wn": wn, "w_u": hg.w_u, "k_h": hg.k_h},
-        method=method, P=P, omega=omega, mu=mu,
+        method=method,
+        P=P,
+        omega=omega,
+        mu=mu,
         robust_stability={"gains": gains, "stable": rs, "all_stable": bool(all(rs))},
     )
 
@@ -449,6 +519,8 @@ def paper_eq27_check(model) -> dict:
     hg = hysteresis_gain(model.hysteresis, model.u_min, model.u_max)
     K27 = paper_eq27_controller()
     G = model.G()
-    return {"k_chord_um_per_V": hg.k_chord,
-            "um": loop_margins(G, K27, hg.k_chord),
-            "m": loop_margins(G, K27, hg.k_chord * 1e-6)}
+    return {
+        "k_chord_um_per_V": hg.k_chord,
+        "um": loop_margins(G, K27, hg.k_chord),
+        "m": loop_margins(G, K27, hg.k_chord * 1e-6),
+    }

@@ -47,8 +47,9 @@ def _residualise(A, B, C, D):
     return D - C @ np.linalg.solve(A, B)
 
 
-def reduce(K, order: int, *, keep_dc: bool = True, fast_hz: float | None = None,
-           slow_tol: float = 1e-6) -> control.StateSpace:
+def reduce(
+    K, order: int, *, keep_dc: bool = True, fast_hz: float | None = None, slow_tol: float = 1e-6
+) -> control.StateSpace:
     """Reduce a continuous-time controller to at most ``order`` states.
 
     Parameters
@@ -90,8 +91,7 @@ def reduce(K, order: int, *, keep_dc: bool = True, fast_hz: float | None = None,
     rest = control.ss(Ar, Br, Cr, np.zeros_like(D))
     if nr == 0:
         Dr = _residualise(Ar, Br, Cr, np.zeros_like(D)) if keep_dc else np.zeros_like(D)
-        red = control.ss(np.zeros((0, 0)), np.zeros((0, B.shape[1])), np.zeros((C.shape[0], 0)),
-                         Dr)
+        red = control.ss(np.zeros((0, 0)), np.zeros((0, B.shape[1])), np.zeros((C.shape[0], 0)), Dr)
     else:
         red = control.balred(rest, nr, method="matchdc" if keep_dc else "truncate")
     slow = control.ss(As, Bs, Cs, D)
