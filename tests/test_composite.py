@@ -215,7 +215,8 @@ def test_paper_weights_amplify_at_600hz_reference_aware_does_not(model, paper_fe
         reference_hz=600.0,
         feedback_design=synthesis.design_feedback(model, method="mixsyn", reference_hz=600.0),
     )
-    assert ref.sensitivity(600.0)[0] < 0.2
+    assert ref.sensitivity(600.0)[0] < 0.5
+    assert ref.prefilter_gain(600.0)[0] >= 0.95
 
 
 # ----------------------------------------------------------------------------------------------

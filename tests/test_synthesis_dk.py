@@ -48,8 +48,9 @@ OMEGA = np.logspace(-3, 3, 61)
 @pytest.fixture(scope="module")
 def distillation_dk():
     P = distillation_rp_plant()
-    return P, dk_iteration(P, nmeas=2, ncon=2, blocks=BLOCKS, omega=OMEGA, max_iter=4,
-                           progress=False)
+    return P, dk_iteration(
+        P, nmeas=2, ncon=2, blocks=BLOCKS, omega=OMEGA, max_iter=4, progress=False
+    )
 
 
 def test_hinf_first_order_known_gamma():
@@ -86,20 +87,23 @@ def test_hinf_bad_input():
     with pytest.raises(ValueError, match="nmeas"):
         hinf(P, 7, 2)
     # S/KS problem without a control weight: D12 = 0 loses column rank
-    Pz = control.ss([[-1.0]], [[0.0, 1.0]], [[-1.0], [0.0], [-1.0]],
-                    [[1.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
+    Pz = control.ss(
+        [[-1.0]], [[0.0, 1.0]], [[-1.0], [0.0], [-1.0]], [[1.0, 0.0], [0.0, 0.0], [1.0, 0.0]]
+    )
     with pytest.raises(ValueError, match="D12"):
         hinf(Pz, 1, 1)
     # ... and without sensor noise D21 = 0 loses row rank
-    Pn = control.ss([[-1.0]], [[1.0, 1.0]], [[-1.0], [0.0], [-1.0]],
-                    [[0.0, 0.0], [0.0, 0.1], [0.0, 0.0]])
+    Pn = control.ss(
+        [[-1.0]], [[1.0, 1.0]], [[-1.0], [0.0], [-1.0]], [[0.0, 0.0], [0.0, 0.1], [0.0, 0.0]]
+    )
     with pytest.raises(ValueError, match="D21"):
         hinf(Pn, 1, 1)
     with pytest.raises(ValueError, match="StateSpace"):
         hinf("plant", 1, 1)
     # an unstable mode that u cannot reach: infeasible for every γ, a clear error, no hang
-    Pu = control.ss([[1.0]], [[1.0, 0.0]], [[1.0], [0.0], [2.0]],
-                    [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    Pu = control.ss(
+        [[1.0]], [[1.0, 0.0]], [[1.0], [0.0], [2.0]], [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]]
+    )
     with pytest.raises(ValueError, match="no stabilising"):
         hinf(Pu, 1, 1)
 
@@ -160,16 +164,24 @@ def test_dk_bad_input():
     with pytest.raises(ValueError, match="positive"):
         dk_iteration(P, nmeas=2, ncon=2, blocks=BLOCKS, omega=[-1.0, 1.0], progress=False)
     with pytest.raises(ValueError, match="discrete"):
-        dk_iteration(control.ss(P.A, P.B, P.C, P.D, 1.0), nmeas=2, ncon=2, blocks=BLOCKS,
-                     omega=OMEGA, progress=False)
+        dk_iteration(
+            control.ss(P.A, P.B, P.C, P.D, 1.0),
+            nmeas=2,
+            ncon=2,
+            blocks=BLOCKS,
+            omega=OMEGA,
+            progress=False,
+        )
 
 
 def test_dk_single_block_is_hinf_and_prints_progress(capsys):
     """One full block: µ = σ̄, so D-K cannot beat H∞; it stops on the stall and says so."""
-    P = control.ss([[-1.0]], [[0.0, 1.0]], [[-1.0], [0.0], [-1.0]],
-                   [[1.0, 0.0], [0.0, 0.1], [1.0, 0.0]])
-    res = dk_iteration(P, nmeas=1, ncon=1, blocks=[(1, 2)], omega=np.logspace(-2, 3, 40),
-                       max_iter=5, progress=True)
+    P = control.ss(
+        [[-1.0]], [[0.0, 1.0]], [[-1.0], [0.0], [-1.0]], [[1.0, 0.0], [0.0, 0.1], [1.0, 0.0]]
+    )
+    res = dk_iteration(
+        P, nmeas=1, ncon=1, blocks=[(1, 2)], omega=np.logspace(-2, 3, 40), max_iter=5, progress=True
+    )
     out = capsys.readouterr().out
     assert out.count("D-K") == len(res.history) >= 2
     assert len(res.history) < 5  # stopped on the stall, not on max_iter

@@ -88,8 +88,9 @@ def test_diagonal_scaling_invariance(seed, logs):
     M = _rand(rng, 3, 4, 4)
     dvec = np.exp(np.repeat(logs, [1, 2, 1]))
     Ms = dvec[None, :, None] * M / dvec[None, None, :]
-    np.testing.assert_allclose(mu_upper_bound(Ms, blocks)[0], mu_upper_bound(M, blocks)[0],
-                               rtol=1e-4)
+    np.testing.assert_allclose(
+        mu_upper_bound(Ms, blocks)[0], mu_upper_bound(M, blocks)[0], rtol=1e-4
+    )
 
 
 def test_lower_bounds_hold():

@@ -93,8 +93,9 @@ def test_six_state_controller_is_robust(design6):
 def test_robust_stability_across_the_slope_range(design, model):
     """Closed loop with the full plant for every slope in [k_min, k_max] (and far below)."""
     hg = design.hysteresis
-    for k in np.concatenate([np.geomspace(0.01 * hg.k_min, hg.k_min, 5),
-                             np.linspace(hg.k_min, hg.k_max, 12)]):
+    for k in np.concatenate(
+        [np.geomspace(0.01 * hg.k_min, hg.k_min, 5), np.linspace(hg.k_min, hg.k_max, 12)]
+    ):
         cl = control.feedback(k * control.ss(model.G()) * control.ss(design.K), 1)
         assert np.max(np.real(cl.poles())) < 0, k
 
