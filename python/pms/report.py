@@ -9,6 +9,18 @@ from typing import Any
 __all__ = ["format_table", "report_dict", "report_markdown", "write_report"]
 
 
+_CAPTIONS = {
+    "fig15_square20_tracking": "Fig. 15 — 20 Hz square: tracking and error",
+    "fig16_square20_voltage": "Fig. 16 — 20 Hz square: control voltage",
+    "fig17_sine600_tracking": "Fig. 17 — 600 Hz sine: tracking and error",
+    "fig18_sine600_voltage": "Fig. 18 — 600 Hz sine: control voltage",
+    "sensitivity": "Sensitivity |S| of the feedback designs",
+    "hysteresis": "Hysteresis loops of the design model's Preisach operator (cf. Fig. 7)",
+    "preisach_density": "Preisach density of the design model (cf. Fig. 14)",
+    "bode": "Bode plot of the design model's linear dynamics G",
+}
+
+
 def _fmt(x: Any, nd: int = 3) -> str:
     if x is None:
         return "—"
@@ -274,7 +286,8 @@ def report_markdown(report: Any) -> str:
     if report.figures:
         L += ["", "## Figures", ""]
         for name, path in report.figures.items():
-            L += [f"### {name}", "", f"![{name}]({Path(path).name})", ""]
+            caption = _CAPTIONS.get(name, name)
+            L += [f"### {caption}", "", f"![{name}]({Path(path).name})", ""]
     return "\n".join(L) + "\n"
 
 
