@@ -394,14 +394,10 @@ def reproduce(
                     "group_delay_ms": 1e3 * ctrl.group_delay_s,
                 }
 
-    eq27 = None
-    try:
-        from pms import synthesis
+    from pms import synthesis
 
-        say("checking the paper's printed controller (eq. 27) ...")
-        eq27 = _to_jsonable(synthesis.paper_eq27_check(model))
-    except (ImportError, AttributeError):
-        eq27 = None
+    say("checking the paper's printed controller (eq. 27) ...")
+    eq27 = _to_jsonable(synthesis.paper_eq27_check(model))
 
     report = Report(
         rows=rows,
@@ -419,7 +415,6 @@ def reproduce(
         notes=_notes(designs),
         results=results,
     )
-    report.designs["_design_model"] = {"pid_notch": dataclasses.asdict(pid)}
     if out is not None:
         from pms.report import write_report
 
