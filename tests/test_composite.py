@@ -239,6 +239,10 @@ def test_bad_reference_and_rate(composite, bench):
         C.simulate_closed_loop(bench, composite, np.zeros((3, 3)), FS)
     with pytest.raises(ValueError):
         C.simulate_closed_loop(bench, composite, np.array([]), FS)
+    # step() is the same controller one sample at a time, within the amplifier range
+    composite.reset()
+    u0 = composite.step(40.0, 0.0)
+    assert composite.u_min <= u0 <= composite.u_max
     # a rejected call leaves the controller usable and the result reproducible
     a = C.simulate_closed_loop(bench, composite, r, FS, seed=1)
     b = C.simulate_closed_loop(bench, composite, r, FS, seed=1)
@@ -256,6 +260,8 @@ def test_bad_design_arguments(model):
         C.design_composite(model, FS, feedback=None, reference_hz=FS)
     with pytest.raises(ValueError, match="feedback"):
         C.design_composite(model, FS, feedback="lqg")
+    with pytest.raises(ValueError, match="inner"):
+        C.design_composite(model, FS, variant="inner", feedforward=False, feedback="pid_notch")
     with pytest.raises(ValueError, match="fs"):
         C.design_pid_notch(model, -1.0)
 

@@ -248,7 +248,13 @@ class CompositeDesign:
         return self.inverse is not None
 
     def reset(self) -> None:
+        """Controller back to rest (filters, Γ̂⁻¹ memory, fault flag)."""
         self.core.reset()
+
+    def step(self, r: float, y: float) -> float:
+        """One sample on hardware: reference r (µm, advanced by ``preview`` samples when it is
+        known ahead) and measurement y (µm) → u (V), always within [u_min, u_max]."""
+        return float(self.core.step(float(r), float(y)))
 
     @property
     def fault(self) -> bool:
@@ -445,6 +451,8 @@ def design_composite(
         raise ValueError(f"feedback must be 'hinf', 'pid_notch' or None, got {feedback!r}")
     if not feedforward and feedback is None:
         raise ValueError("a controller needs a feed-forward or a feedback path")
+    if variant == "inner" and not feedforward:
+        raise ValueError("variant='inner' puts the feedback inside Γ̂⁻¹: it needs the feed-forward")
     if reference_hz is not None and not (0 < reference_hz < fs / 2):
         raise ValueError(f"reference_hz must lie in (0, fs/2), got {reference_hz}")
     if prefilter_hz is not None and not (0 < prefilter_hz < fs / 2):
