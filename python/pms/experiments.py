@@ -410,9 +410,9 @@ def reproduce(
         paper_rms_um=dict(PAPER_RMS_UM),
         eq27=eq27,
         identification=ident_info,
-        feedback_designs={label: _feedback_summary(c) for label, c in sens.items()},
+        feedback_designs=(fbd := {label: _feedback_summary(c) for label, c in sens.items()}),
         prefilters=prefilters,
-        notes=_notes(designs),
+        notes=_notes(designs, fbd),
         results=results,
     )
     if out is not None:
@@ -505,7 +505,7 @@ def _feedback_summary(ctrl: CompositeDesign) -> dict[str, Any]:
     return out
 
 
-def _notes(designs: dict[str, dict[str, Any]]) -> list[str]:
+def _notes(designs: dict[str, dict[str, Any]], feedback: dict[str, dict[str, Any]]) -> list[str]:
     """What the table means, and what we corrected in the paper."""
     s600_paper = designs.get("sine600/composite", {}).get("S_600Hz")
     s600_ref = designs.get("sine600/composite_ref", {}).get("S_600Hz")
@@ -516,6 +516,18 @@ def _notes(designs: dict[str, dict[str, Any]]) -> list[str]:
             "600 Hz reference that feedback amplifies whatever the feed-forward gets wrong. The "
             "reference-aware weight (a lightly damped resonant term at the reference frequency, "
             f"the internal-model principle) gives |S(j2π·600 Hz)| = {s600_ref:.3f}."
+        )
+    for label, d in feedback.items():
+        mu = d.get("mu_peak")
+        if mu is None:
+            continue
+        stable = d.get("discrete_stable_over_sector")
+        notes.append(
+            f"{label}: robust-performance µ = {mu:.2f} "
+            + ("(< 1: met)" if mu < 1 else "(> 1: robust performance not proven)")
+            + "; the sampled loop is "
+            + ("stable" if stable else "NOT stable")
+            + " for every hysteresis gain in the sector."
         )
     notes += [
         "Eq. (2): ξ_n1 = (1/(2R_V))·√(L_V/C_V); the paper prints √(L_V C_V).",
