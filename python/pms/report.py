@@ -281,7 +281,7 @@ def report_markdown(report: Any) -> str:
         L += ["", "## Identification of the bench", "", "```"]
         L += str(report.identification.get("summary", "")).splitlines()
         L += ["```"]
-    L += ["", "## Notes: what we corrected in the paper", ""]
+    L += ["", "## Notes, and what we corrected in the paper", ""]
     L += [f"- {n}" for n in report.notes]
     if report.figures:
         L += ["", "## Figures", ""]
