@@ -1,0 +1,314 @@
+"""The composite controller: the Rust loop against a pure-Python step-by-step reference, the
+baseline's margins, the sensitivity claims and bad input."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pms
+import pytest
+import scipy.signal as sg
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pms import composite as C
+
+FS = 20000.0
+
+
+@pytest.fixture(scope="module")
+def model():
+    return pms.PMSModel.paper()
+
+
+@pytest.fixture(scope="module")
+def bench():
+    from pms.experiments import default_bench
+
+    return default_bench()
+
+
+@pytest.fixture(scope="module")
+def paper_feedback(model):
+    from pms import synthesis
+
+    return synthesis.design_feedback(model, method="mixsyn")
+
+
+@pytest.fixture(scope="module")
+def ff(model):
+    return pms.feedforward_filters(model.G(), FS, prefilter_hz=250.0)
+
+
+@pytest.fixture()
+def composite(model, paper_feedback, ff):
+    return C.design_composite(
+        model, FS, feedback_design=paper_feedback, feedforward_design=ff, prefilter_hz=250.0
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# pure-Python reference of the loop: scipy filters stepped one sample at a time and the
+# Preisach objects, the same equations as the Rust controller and plant.
+
+
+class _Sos:
+    """A biquad cascade stepped one sample at a time with scipy (``sosfilt`` with state)."""
+
+    def __init__(self, sos: np.ndarray):
+        self.sos = np.asarray(sos, dtype=float)
+        self.zi = np.zeros((self.sos.shape[0], 2))
+
+    def peek(self, x: float) -> float:
+        return float(sg.sosfilt(self.sos, np.array([x]), zi=self.zi)[0][0])
+
+    def step(self, x: float) -> float:
+        y, self.zi = sg.sosfilt(self.sos, np.array([x]), zi=self.zi)
+        return float(y[0])
+
+
+class _StateSpace:
+    """x' = A x + B u, y = C x + D u, in numpy."""
+
+    def __init__(self, f):
+        self.A, self.B, self.C, self.D = (np.asarray(m, dtype=float) for m in (f.A, f.B, f.C, f.D))
+        self.B = self.B.reshape(-1)
+        self.C = self.C.reshape(-1)
+        self.D = float(np.asarray(self.D).reshape(-1)[0])
+        self.zi = np.zeros(self.A.shape[0])
+
+    def peek(self, u: float) -> float:
+        return float(self.C @ self.zi + self.D * u)
+
+    def step(self, u: float) -> float:
+        y = self.peek(u)
+        self.zi = self.A @ self.zi + self.B * u
+        return y
+
+
+def _lin(f):
+    return _Sos(f.sos) if hasattr(f, "sos") else _StateSpace(f)
+
+
+def _reference_loop(bench, ctrl, r, noise):
+    """y, u, r_f of the loop, one sample at a time in Python (scipy/numpy + Preisach objects).
+
+    Per sample k: the controller takes r[k + preview] (held at the end); r_f = F r and
+    v = (Ĝ⁻¹F) r run in parallel on it; it sees y[k] + n[k], y[k] = C x[k] of the ZOH plant;
+    u[k] = sat(Γ̂⁻¹(v) + K e) (outer) or sat(Γ̂⁻¹(v + K e)) (inner); K's state update is kept
+    while u is saturated only if it does not drive K's output further into the limit
+    (conditional integration); then the plant steps with Γ(clamp u[k]).
+    """
+    hyst = bench.hysteresis.copy()
+    hyst.reset()
+    plant = _StateSpace(bench.discrete_linear(FS))
+    F = _lin(ctrl.prefilter)
+    Gi = _lin(ctrl.inverse) if ctrl.inverse is not None else None
+    Hi = ctrl.model.hysteresis.inverse() if ctrl.inverse is not None else None
+    if Hi is not None:
+        Hi.reset()
+    K = _lin(ctrl.feedback) if ctrl.feedback is not None else None
+    hi_lo, hi_hi = ctrl.model.hysteresis.u_min, ctrl.model.hysteresis.u_max
+    n = r.size
+    y, u, rf = np.zeros(n), np.zeros(n), np.zeros(n)
+    for k in range(n):
+        y[k] = plant.peek(0.0)
+        rk = r[min(k + ctrl.preview, n - 1)]
+        rf[k] = F.step(rk)
+        e = rf[k] - (y[k] + noise[k])
+        fb = K.peek(e) if K is not None else 0.0
+        if Gi is None:
+            raw = fb
+        elif ctrl.variant == "inner":
+            raw = float(Hi.apply(np.array([Gi.step(rk) + fb]))[0])
+        else:
+            raw = float(Hi.apply(np.array([Gi.step(rk)]))[0]) + fb
+        if K is not None:
+            top, bottom = bench.u_max, bench.u_min
+            if ctrl.variant == "inner" and Gi is not None:
+                top, bottom = min(top, hi_hi), max(bottom, hi_lo)
+            high, low = raw >= top, raw <= bottom
+            saved = K.zi.copy()
+            K.step(e)
+            if (high or low) and ((high and K.peek(e) > fb) or (low and K.peek(e) < fb)):
+                K.zi = saved
+        u[k] = min(max(raw, bench.u_min), bench.u_max)
+        plant.step(float(hyst.apply(np.array([u[k]]))[0]))
+    return y, u, rf
+
+
+@pytest.mark.parametrize("variant", ["outer", "inner"])
+def test_rust_loop_matches_python_reference(model, bench, paper_feedback, variant):
+    # A 600 Hz pre-filter makes the 40 µm step drive u into both limits, so the saturation
+    # and the anti-windup logic are compared too.
+    ctrl = C.design_composite(
+        model, FS, variant=variant, feedback_design=paper_feedback, prefilter_hz=600.0
+    )
+    from pms.experiments import SCENARIOS
+
+    # 1200 samples: up to 20 µm, then to 60 µm
+    r = SCENARIOS["square20"].reference(FS, 0.06)
+    res = C.simulate_closed_loop(bench, ctrl, r, FS, noise=True, seed=5)
+    assert np.any(res.u == bench.u_max) and np.any(res.u == bench.u_min)
+    noise = np.random.default_rng(5).normal(0.0, bench.noise_rms, r.size)
+    y, u, rf = _reference_loop(bench, ctrl, r, noise)
+    np.testing.assert_allclose(res.r_f, rf, atol=1e-9)
+    np.testing.assert_allclose(res.u, u, atol=1e-7)
+    np.testing.assert_allclose(res.y, y, atol=1e-8)
+    np.testing.assert_allclose(res.e, res.r_f - res.y)
+    assert res.rms == pytest.approx(np.sqrt(np.mean((rf - y)[r.size // 2 :] ** 2)), rel=1e-6)
+
+
+def test_feedforward_only_and_feedback_only_match_reference(model, bench, paper_feedback, ff):
+    from pms.experiments import SCENARIOS
+
+    r = SCENARIOS["sine600"].reference(FS, 0.02)
+    noise = np.random.default_rng(0).normal(0.0, bench.noise_rms, r.size)
+    for kw in ({"feedback": None}, {"feedforward": False, "feedback_design": paper_feedback}):
+        ctrl = C.design_composite(model, FS, feedforward_design=ff, prefilter_hz=250.0, **kw)
+        res = C.simulate_closed_loop(bench, ctrl, r, FS, noise=True, seed=0)
+        y, u, _rf = _reference_loop(bench, ctrl, r, noise)
+        np.testing.assert_allclose(res.u, u, atol=1e-7)
+        np.testing.assert_allclose(res.y, y, atol=1e-8)
+
+
+# ----------------------------------------------------------------------------------------------
+# designs
+
+
+def test_pid_notch_margins_hold_on_an_independent_check(model):
+    import control as ct
+
+    pid = C.design_pid_notch(model, FS)
+    k_h = C.nominal_slope(model.hysteresis)
+    L = k_h * model.G() * pid.tf()
+    gm, pm, _, _ = ct.margin(L)
+    assert gm >= 2.5 and pm >= 45.0  # the design included 1.5 samples of delay on top
+    cl = ct.feedback(L, 1)
+    assert np.all(np.real(ct.poles(cl)) < 0)
+    assert abs(pid.notch_hz - model.mech_wn / (2 * np.pi)) < 1e-9
+    # integral action: |S| small at 20 Hz, and the baseline is not a straw man
+    assert (
+        C.design_composite(model, FS, feedforward=False, feedback="pid_notch").sensitivity(20.0)[0]
+        < 0.2
+    )
+
+
+def test_prefilter_passes_the_reference(model):
+    ctrl = C.design_composite(model, FS, feedback=None, reference_hz=600.0)
+    assert ctrl.prefilter_gain(600.0)[0] >= 0.95
+    with pytest.raises(ValueError, match="keeps only"):
+        C.design_composite(model, FS, feedback=None, reference_hz=600.0, prefilter_hz=300.0)
+
+
+def test_paper_weights_amplify_at_600hz_reference_aware_does_not(model, paper_feedback, ff):
+    paper = C.design_composite(
+        model, FS, feedback_design=paper_feedback, feedforward_design=ff, prefilter_hz=250.0
+    )
+    assert 1.3 < paper.sensitivity(600.0)[0] < 2.5
+    assert paper.sensitivity(20.0)[0] < 0.5
+    from pms import synthesis
+
+    ref = C.design_composite(
+        model,
+        FS,
+        reference_hz=600.0,
+        feedback_design=synthesis.design_feedback(model, method="mixsyn", reference_hz=600.0),
+    )
+    assert ref.sensitivity(600.0)[0] < 0.5
+    assert ref.prefilter_gain(600.0)[0] >= 0.95
+
+
+# ----------------------------------------------------------------------------------------------
+# bad input
+
+
+def test_bad_reference_and_rate(composite, bench):
+    r = np.full(100, 40.0)
+    for bad in (np.nan, np.inf, -np.inf):
+        rb = r.copy()
+        rb[17] = bad
+        with pytest.raises(ValueError, match="NaN/inf"):
+            C.simulate_closed_loop(bench, composite, rb, FS)
+    with pytest.raises(ValueError, match="differs"):
+        C.simulate_closed_loop(bench, composite, r, 10000.0)
+    for fs in (0.0, -FS, np.nan):
+        with pytest.raises(ValueError, match="fs"):
+            C.simulate_closed_loop(bench, composite, r, fs)
+    with pytest.raises(ValueError):
+        C.simulate_closed_loop(bench, composite, np.zeros((3, 3)), FS)
+    with pytest.raises(ValueError):
+        C.simulate_closed_loop(bench, composite, np.array([]), FS)
+    # step() is the same controller one sample at a time, within the amplifier range
+    composite.reset()
+    u0 = composite.step(40.0, 0.0)
+    assert composite.u_min <= u0 <= composite.u_max
+    # a rejected call leaves the controller usable and the result reproducible
+    a = C.simulate_closed_loop(bench, composite, r, FS, seed=1)
+    b = C.simulate_closed_loop(bench, composite, r, FS, seed=1)
+    np.testing.assert_array_equal(a.y, b.y)
+
+
+def test_bad_design_arguments(model):
+    with pytest.raises(ValueError, match="fs"):
+        C.design_composite(model, 0.0, feedback=None)
+    with pytest.raises(ValueError, match="variant"):
+        C.design_composite(model, FS, feedback=None, variant="middle")
+    with pytest.raises(ValueError, match="needs"):
+        C.design_composite(model, FS, feedforward=False, feedback=None)
+    with pytest.raises(ValueError, match="reference_hz"):
+        C.design_composite(model, FS, feedback=None, reference_hz=FS)
+    with pytest.raises(ValueError, match="feedback"):
+        C.design_composite(model, FS, feedback="lqg")
+    with pytest.raises(ValueError, match="inner"):
+        C.design_composite(model, FS, variant="inner", feedforward=False, feedback="pid_notch")
+    with pytest.raises(ValueError, match="fs"):
+        C.design_pid_notch(model, -1.0)
+
+
+def test_reference_outside_travel_is_clamped_with_warning(composite, bench):
+    lo, hi = composite.travel
+    r = np.concatenate([np.full(300, hi + 50.0), np.full(300, lo - 50.0)])
+    with pytest.warns(RuntimeWarning, match="clamped"):
+        res = C.simulate_closed_loop(bench, composite, r, FS)
+    assert np.all(np.isfinite(res.y)) and np.all(np.isfinite(res.u))
+    assert res.r.max() <= hi and res.r.min() >= lo
+    assert np.all((res.u >= bench.u_min) & (res.u <= bench.u_max))
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    levels=st.lists(st.floats(-30.0, 110.0), min_size=1, max_size=6),
+    variant=st.sampled_from(["outer", "inner"]),
+)
+def test_u_never_leaves_the_amplifier_range(model, bench, paper_feedback, ff, levels, variant):
+    ctrl = C.design_composite(
+        model,
+        FS,
+        variant=variant,
+        feedback_design=paper_feedback,
+        feedforward_design=ff,
+        prefilter_hz=250.0,
+    )
+    r = np.repeat(np.asarray(levels), 200)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = C.simulate_closed_loop(bench, ctrl, r, FS, seed=2)
+    assert np.all(np.isfinite(res.u)) and np.all(np.isfinite(res.y))
+    assert res.u.min() >= bench.u_min and res.u.max() <= bench.u_max
+
+
+def test_discrete_loop_radius_matches_python_control(model):
+    import control as ct
+
+    ctrl = C.design_composite(model, FS, feedforward=False, feedback="pid_notch")
+    Ap, Bp, Cp, Dp = model.zoh_matrices(FS)
+    G = ct.ss(Ap, Bp, Cp, Dp, 1 / FS)
+    num, den = sg.sos2tf(ctrl.feedback.sos)
+    Kd = ct.tf(num, den, 1 / FS)
+    k_lo, k_hi = ctrl.sector()
+    for k in (k_lo, 0.5 * (k_lo + k_hi), k_hi, 4 * k_hi):
+        ref = np.max(np.abs(ct.poles(ct.feedback(k * G * Kd, 1))))
+        assert ctrl.discrete_loop_radius(k) == pytest.approx(ref, abs=1e-9)
+    assert ctrl.summary()["discrete_stable_over_sector"]
+    assert ctrl.discrete_loop_radius(20 * k_hi) > 1  # the check can fail: high gain destabilises
