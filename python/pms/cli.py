@@ -14,6 +14,7 @@ import sys
 _COMMANDS: tuple[tuple[str, str], ...] = (
     ("figures", "pms.plots"),
     ("identify", "pms.identify.cli"),
+    ("reproduce", "pms.reproduce_cli"),
 )
 
 
