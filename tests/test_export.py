@@ -138,3 +138,12 @@ def test_cli_rejects_a_file_that_is_not_a_plant(tmp_path):
     pms.save(pms.SosFilter([[1.0, 0, 0, 1.0, 0, 0]]), f)
     with pytest.raises(ValueError, match="not a pms.Plant"):
         cli([str(COEFFS / "demo_controller.json"), "--plant", str(f), "-o", "-"])
+
+
+def test_export_of_a_composite_design_records_preview_and_rate():
+    d = pms.design_composite(pms.PMSModel.paper(), feedback="pid_notch")
+    text = export_coefficients(d)
+    assert f"pub const PREVIEW: usize = {d.preview};" in text
+    assert f"pub const FS_HZ: f64 = {d.fs!r};" in text
+    consts = rust_consts(text)
+    assert consts["INVERSE_SOS"] == np.asarray(d.core.inverse_filter.sos).ravel().tolist()

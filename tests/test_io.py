@@ -476,3 +476,30 @@ def test_random_corruption_gives_value_error_or_a_valid_object(data):
         return
     # a still-valid file must give a working object
     assert out is not None
+
+
+@pytest.fixture(scope="module")
+def designs():
+    m = pms.PMSModel.paper()
+    fd = pms.design_feedback(m, method="mixsyn")
+    return m, fd, pms.design_composite(m, feedback_design=fd)
+
+
+def test_feedback_and_composite_designs_roundtrip(tmp_path, designs):
+    m, fd, d = designs
+    fd2 = roundtrip(fd, tmp_path)
+    assert type(fd2) is type(fd)
+    assert same_float(fd2.mu_peak, fd.mu_peak) and same_float(fd2.gamma, fd.gamma)
+    assert fd2.omega.tobytes() == fd.omega.tobytes() and fd2.mu.tobytes() == fd.mu.tobytes()
+    assert type(fd2.hysteresis) is type(fd.hysteresis)
+    d2 = roundtrip(d, tmp_path)
+    assert type(d2) is pms.CompositeDesign
+    assert (d2.variant, d2.preview, d2.travel) == (d.variant, d.preview, d.travel)
+    assert same_float(d2.group_delay_s, d.group_delay_s)
+    assert isinstance(d2.model, pms.PMSModel) and d2.model.tau == m.tau
+    r = 40.0 + 10.0 * np.sin(2 * np.pi * 600.0 * np.arange(3000) / FS)
+    fresh = m.discrete_plant(FS)
+    a = pms.closed_loop(fresh.copy(), d.core.copy(), r, None, d.preview)
+    b = pms.closed_loop(fresh.copy(), d2.core, r, None, d2.preview)
+    for x, y in zip(a, b):
+        assert bits(x) == bits(y)
