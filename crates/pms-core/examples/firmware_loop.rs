@@ -13,7 +13,8 @@ use pms_core::composite::{Composite, CompositeConfig};
 use pms_core::lti::{Lti, Sos, StateSpace};
 use pms_core::plant::Plant;
 use pms_core::preisach::{
-    fill_cumulative, Everett, Extremum, Interpolation, PreisachInverseOp, PreisachOp,
+    default_capacity, fill_cumulative, Everett, Extremum, Interpolation, PreisachInverseOp,
+    PreisachOp,
 };
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -58,8 +59,9 @@ static GLOBAL: Counting = Counting;
 // ------------------------------------------------------------------ building blocks
 // This example needs a controller with Γ̂ and a plant in the exported file (checked at compile time).
 const _: () = assert!(coeffs::HYST_PRESENT && coeffs::PLANT_PRESENT);
-const CAP: usize = 2 * coeffs::HYST_N + 4; // default staircase capacity: exact in step mode
-const PCAP: usize = 2 * coeffs::PLANT_HYST_N + 4;
+// The staircase capacity Python uses (pms.Preisach), so that the memories merge identically.
+const CAP: usize = default_capacity(coeffs::HYST_N);
+const PCAP: usize = default_capacity(coeffs::PLANT_HYST_N);
 const M: usize = (coeffs::HYST_N + 1) * (coeffs::HYST_N + 1);
 const PM: usize = (coeffs::PLANT_HYST_N + 1) * (coeffs::PLANT_HYST_N + 1);
 
