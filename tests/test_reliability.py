@@ -235,3 +235,13 @@ def test_soak_ten_million_steps_bounded_memory(model, filters):
         assert abs(last - first) <= 0.05 * first + 1e-3, rms
     # (the 40 µm square edges through the 1 kHz prefilter saturate the amplifier: ~7 µm RMS)
     assert max(rms) < 10.0, rms
+
+
+def test_preisach_rejects_a_subnormal_grid_step():
+    """Found by fuzz/preisach_inverse: with (u_max - u_min)/n subnormal, 1/h overflowed and every
+    input mapped to saturation."""
+    w = np.tril(np.ones((3, 3)))
+    with pytest.raises(ValueError, match="normal float"):
+        pms.Preisach(w, 0.0, 1e-310)
+    h = pms.Preisach(w, 0.0, 1e-300)  # narrow but representable: still exact
+    assert list(h.apply([0.0, 1e-300, 0.0])) == [0.0, 6.0, 0.0]

@@ -118,7 +118,9 @@ impl<T: AsRef<[f64]>> Everett<T> {
             return Err(PreisachError::Bounds);
         }
         let h = (u_max - u_min) / n as f64;
-        if !(h.is_finite() && h > 0.0) {
+        // A subnormal step makes 1/h overflow (every input would map to "saturated"), found by
+        // fuzz/preisach_inverse; the span must not overflow either.
+        if !(h.is_normal() && h > 0.0 && (1.0 / h).is_finite()) {
             return Err(PreisachError::Bounds);
         }
         if !offset.is_finite() {

@@ -48,7 +48,7 @@ pub enum PreisachError {
     NegativeWeight,
     /// A weight above the diagonal (`j > i`) is non-zero.
     UpperTriangle,
-    /// `u_min`/`u_max` are non-finite or `u_max ≤ u_min`.
+    /// `u_min`/`u_max` are non-finite, `u_max ≤ u_min`, or the grid step is not a normal float.
     Bounds,
     /// The offset is non-finite.
     Offset,
@@ -65,7 +65,10 @@ impl core::fmt::Display for PreisachError {
             PreisachError::UpperTriangle => {
                 "weights must have a zero strict upper triangle (w[i, j] = 0 for j > i)"
             }
-            PreisachError::Bounds => "u_min and u_max must be finite with u_max > u_min",
+            PreisachError::Bounds => {
+                "u_min and u_max must be finite with u_max > u_min and a grid step \
+                 (u_max - u_min)/n that is a normal float"
+            }
             PreisachError::Offset => "offset must be finite",
             PreisachError::Capacity => {
                 "buffer too small (staircase capacity >= 4, table of (n+1)^2 entries)"
