@@ -39,3 +39,28 @@ fn grid_step_must_be_a_normal_float() {
     }
     assert_eq!(fwd.process(0.0), 0.0);
 }
+
+/// fuzz/preisach_inverse: with |u_max| ≪ |u_min| the inverse's `u_min + x·h` rounded past u_max
+/// (it returned 0 V for the range [−2.7e148, −3.8e31]; zero weights, so every target but the
+/// offset is unreachable and the search ends inside the grid).
+#[test]
+fn inverse_output_stays_in_range_far_from_the_origin() {
+    let (lo, hi) = (-2.6815009219206767e148, -3.781907272367394e31);
+    for w in [vec![0.0; 9], ones(3)] {
+        let h = Preisach::new(&w, 3, lo, hi, 84.31372549019608, Interpolation::Linear).unwrap();
+        let mut inv = PreisachInverse::new(h);
+        for y in [
+            83.31372549019608,
+            83.31372549019608,
+            84.99089084452679,
+            84.31372549019608,
+            83.38459163192836,
+            85.29010344295199,
+            -131071.99999999999,
+            85.06175698625907,
+        ] {
+            let u = inv.process(y);
+            assert!((lo..=hi).contains(&u), "u = {u:e} for y = {y}");
+        }
+    }
+}

@@ -191,7 +191,8 @@ impl<T: AsRef<[f64]>> Everett<T> {
         x
     }
 
-    /// Grid units → input (V), exact at both ends.
+    /// Grid units → input (V), exact at both ends and never outside `[u_min, u_max]` (when
+    /// |u_max| ≪ |u_min|, `u_min + x·h` can round past u_max: found by fuzz/preisach_inverse).
     #[inline(always)]
     pub fn from_grid(&self, x: f64) -> f64 {
         if x <= 0.0 {
@@ -199,7 +200,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
         } else if x >= self.n as f64 {
             self.u_max
         } else {
-            self.u_min + x * self.h
+            (self.u_min + x * self.h).clamp(self.u_min, self.u_max)
         }
     }
 
