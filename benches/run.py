@@ -1,0 +1,525 @@
+"""The pms benchmark suite: Rust core vs reference implementations, side by side, in one run.
+
+    python benches/run.py [--quick] [--json FILE] [--markdown FILE] [--only SECTION ...]
+
+Every number is min / median / max over repeats, measured in this one process on this machine;
+ratios compare medians measured moments apart on the same input. Rows:
+
+* Preisach Γ (forward) and Γ⁻¹ (inverse), ns/step at N = 50, 100, 200, 1000, against the naive
+  numpy relay grid and the pure-Python staircase of bench_preisach.py (step model: the same
+  computation; each reference is checked against the Rust output before it is timed).
+* SosFilter vs scipy.signal.sosfilt on the same sections; StateSpaceFilter vs
+  scipy.signal.dlsim (and lfilter on the same system as a transfer function).
+* The closed loop (plant + composite controller of _refs.loop_fixture) in steps/s and as a
+  real-time factor at 20 kHz, vs the pure-Python loop _refs.PyLoop (checked equal first).
+* Latency of one composite step over 10⁶ steps (crates/pms-core/examples/latency.rs).
+* Thread speed-up of a pms.sweep of closed loops, 1 vs all cores.
+* The piezo D-K design (pms.synthesis.design_feedback) and `pms reproduce`, when present.
+
+--quick runs shorter signals and fewer repeats (under two minutes once the latency example is
+built). The machine may be shared: read the spread, and the load average printed in the header.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+# Single-threaded BLAS before numpy loads (as bench_preisach.py): BLAS threads in the numpy
+# references would oversubscribe a shared machine and distort their times.
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+
+import numpy as np
+import pms
+import scipy
+from _refs import FS, PyLoop, loop_fixture, rust_loop, square_reference, write_fixture
+from bench_preisach import NumpyRelayGrid, PyStaircase, drive
+from scipy import signal
+
+
+# ------------------------------------------------------------------------------ results
+@dataclass
+class Stats:
+    """min / median / max of the repeats, in the row's unit."""
+
+    med: float
+    lo: float
+    hi: float
+    n: int
+    cpu: float | None = None  # median of the same quantity from this thread's CPU time
+
+    @classmethod
+    def of(cls, values, cpu=None) -> Stats:
+        v = np.asarray(values, dtype=float)
+        c = None if cpu is None else float(np.median(cpu))
+        return cls(float(np.median(v)), float(v.min()), float(v.max()), int(v.size), c)
+
+    def text(self, digits: int = 3) -> str:
+        f = _num
+        return f"{f(self.med, digits)} [{f(self.lo, digits)}-{f(self.hi, digits)}]"
+
+
+def _num(x: float, digits: int = 3) -> str:
+    if x == 0 or not np.isfinite(x):
+        return f"{x:g}"
+    if abs(x) >= 10 ** digits:
+        return f"{x:,.0f}"
+    return f"{x:.{max(0, digits - 1 - int(np.floor(np.log10(abs(x)))))}f}"
+
+
+@dataclass
+class Ref:
+    name: str
+    stats: Stats
+    ratio: float  # how many times better the pms number is (>1: pms faster)
+
+
+@dataclass
+class Row:
+    section: str
+    name: str
+    unit: str
+    stats: Stats | None
+    refs: list[Ref] = field(default_factory=list)
+    target: str = ""
+    ok: bool | None = None
+    note: str = ""
+
+
+ROWS: list[Row] = []
+
+
+def add(section, name, unit, stats, refs=(), target="", ok=None, note="", lower_is_better=True):
+    """Record and print one row; ratios from the medians."""
+    rr = []
+    for rname, rstats in refs:
+        if stats is None or rstats is None:
+            continue
+        ratio = rstats.med / stats.med if lower_is_better else stats.med / rstats.med
+        rr.append(Ref(rname, rstats, float(ratio)))
+    row = Row(section, name, unit, stats, rr, target, ok, note)
+    ROWS.append(row)
+    print(_format(row), flush=True)
+    return row
+
+
+def _format(row: Row) -> str:
+    value = row.stats.text() if row.stats else "-"
+    refs = "; ".join(f"{r.name} {_num(r.stats.med)} ({_num(r.ratio)}x)" for r in row.refs)
+    verdict = {True: "MET", False: "MISSED", None: ""}[row.ok]
+    tgt = f"target {row.target} {verdict}".strip() if row.target else ""
+    parts = [f"  {row.name:<30} {value:>30} {row.unit:<10}"]
+    if row.stats and row.stats.cpu:
+        parts.append(f"(cpu {_num(row.stats.cpu)})")
+    if refs:
+        parts.append(f"| {refs}")
+    if tgt:
+        parts.append(f"| {tgt}")
+    if row.note:
+        parts.append(f"| {row.note}")
+    return " ".join(parts)
+
+
+def header(title: str) -> None:
+    print(f"\n== {title}", flush=True)
+
+
+def per_step(fn: Callable[[], object], steps: int, repeats: int, setup=None, scale=1e9):
+    """Time fn() `repeats` times; returns Stats of seconds/step × scale (ns/step by default),
+    wall clock, with the median of this thread's CPU time beside it (on a shared machine the
+    gap between the two is time spent waiting for a core). `setup` (untimed) runs first."""
+    out, cpu = [], []
+    for _ in range(repeats):
+        if setup is not None:
+            setup()
+        c0, t0 = time.thread_time(), time.perf_counter()
+        fn()
+        t1, c1 = time.perf_counter(), time.thread_time()
+        out.append((t1 - t0) / steps * scale)
+        cpu.append((c1 - c0) / steps * scale)
+    return Stats.of(out, cpu)
+
+
+def throughput(stats_ns: Stats) -> Stats:
+    """ns/step → steps/s (min and max swap)."""
+    cpu = None if not stats_ns.cpu else 1e9 / stats_ns.cpu
+    return Stats(1e9 / stats_ns.med, 1e9 / stats_ns.hi, 1e9 / stats_ns.lo, stats_ns.n, cpu)
+
+
+# ----------------------------------------------------------------------------- sections
+U_MIN, U_MAX = -20.0, 120.0
+
+
+def bench_preisach(q: bool) -> None:
+    header("Preisach Γ / Γ⁻¹ (ns/step; Rust on a quasi-static drive with nested reversals)")
+    m = 200_000 if q else 1_000_000
+    reps, ref_reps = (3, 3) if q else (7, 5)
+    u = drive(m)
+    fwd_all, inv_all = [], []
+    for n in (50, 100, 200, 1000):
+        rows = {}
+        for mode in ("step", "linear"):
+            H = pms.Preisach.gaussian(n, U_MIN, U_MAX, output_span=80.0, width=15.0,
+                                      interpolation=mode)
+            y = H.copy().apply(u)
+            fwd = per_step(lambda H=H: H.apply(u), m, reps, setup=H.reset)
+            Hi = H.inverse()
+            inv = per_step(lambda Hi=Hi, y=y: Hi.apply(y), m, reps, setup=Hi.reset)
+            rows[mode] = (fwd, inv, y)
+        w = pms.Preisach.gaussian(n, U_MIN, U_MAX, output_span=80.0, width=15.0).weights
+        y_step = rows["step"][2]
+        # Reference lengths: enough for ~0.1-0.3 s per repeat.
+        m_grid = max(60, int((1e6 if q else 4e6) / (n * n)))
+        m_ginv = max(8, m_grid // 40)
+        m_py = 5_000 if q else 20_000
+        # Each reference computes what Rust computed (checked), then is timed from fresh.
+        np.testing.assert_allclose(NumpyRelayGrid(w).apply(u[:m_grid]), y_step[:m_grid],
+                                   atol=1e-9)
+        np.testing.assert_allclose(PyStaircase(w).apply(u[:m_py]), y_step[:m_py], atol=1e-9)
+        hs = pms.Preisach(w, U_MIN, U_MAX, interpolation="step").inverse()
+        np.testing.assert_allclose(PyStaircase(w).inverse(y_step[:m_py]),
+                                   hs.apply(y_step[:m_py]), atol=1e-9)
+        box = {}
+
+        def fresh(cls, key, w=w, box=box):
+            return lambda: box.__setitem__(key, cls(w))
+
+        def timed(method, x, key, cls, reps=ref_reps, box=box):
+            return per_step(lambda: getattr(box[key], method)(x), len(x), reps,
+                            setup=fresh(cls, key))
+
+        g_fwd = timed("apply", u[:m_grid], "g", NumpyRelayGrid)
+        p_fwd = timed("apply", u[:m_py], "p", PyStaircase)
+        g_inv = timed("inverse", y_step[:m_ginv], "g", NumpyRelayGrid)
+        p_inv = timed("inverse", y_step[:m_py], "p", PyStaircase)
+        for op, idx, refs in (("forward", 0, (g_fwd, p_fwd)), ("inverse", 1, (g_inv, p_inv))):
+            s = rows["step"][idx]
+            lin = rows["linear"][idx]
+            (fwd_all if idx == 0 else inv_all).extend([(n, s), (n, lin)])
+            limit = 30.0 if idx == 0 else 200.0
+            ok_n = s.med <= limit and lin.med <= limit
+            tgt = f"<= {limit:.0f} ns"
+            if idx == 0 and n == 100:
+                tgt += ", >= 300x grid"
+                ok_n = ok_n and refs[0].med / s.med >= 300
+            add("preisach", f"Γ{'⁻¹' if idx else ''} N={n} step", "ns/step", s,
+                [("numpy grid", refs[0]), ("py staircase", refs[1])], tgt, ok_n)
+            add("preisach", f"Γ{'⁻¹' if idx else ''} N={n} linear", "ns/step", lin,
+                target=tgt.split(",")[0], ok=lin.med <= limit)
+    for label, rows_ in (("forward", fwd_all), ("inverse", inv_all)):
+        meds = [s.med for _, s in rows_]
+        print(f"  flatness in N ({label}): max/min of the medians = "
+              f"{max(meds) / min(meds):.2f}", flush=True)
+
+
+def bench_lti(q: bool, fx: dict) -> None:
+    header("LTI steppers vs scipy (ns/sample; same coefficients, same input)")
+    m = 200_000 if q else 1_000_000
+    reps = 3 if q else 7
+    x = np.random.default_rng(1).standard_normal(m)
+    for n_sec in (1, 5, 10):
+        sos = signal.butter(2 * n_sec, 0.1, output="sos")
+        f = pms.SosFilter(sos)
+        np.testing.assert_allclose(f.copy().apply(x[:10_000]), signal.sosfilt(sos, x[:10_000]),
+                                   rtol=1e-9, atol=1e-12)
+        rust = per_step(lambda f=f: f.apply(x), m, reps, setup=f.reset)
+        ref = per_step(lambda sos=sos: signal.sosfilt(sos, x), m, reps)
+        add("lti", f"SosFilter {n_sec} section{'s' * (n_sec > 1)}", "ns/sample", rust,
+            [("scipy sosfilt", ref)], ">= 1.0x sosfilt", rust.med <= ref.med)
+    for label, key in (("F (fixture)", "prefilter"), ("inverse filter (fixture)", "inverse_filter")):
+        sos = fx[key]
+        f = pms.SosFilter(sos)
+        rust = per_step(lambda f=f: f.apply(x), m, reps, setup=f.reset)
+        ref = per_step(lambda sos=sos: signal.sosfilt(sos, x), m, reps)
+        add("lti", f"SosFilter {label}, {len(sos)} sec", "ns/sample", rust,
+            [("scipy sosfilt", ref)], ">= 1.0x sosfilt", rust.med <= ref.med)
+    a, b, c, d = fx["plant"]
+    ss = pms.StateSpaceFilter(a, b, c, d)
+    m_ref = 20_000 if q else 100_000
+    _, y_ref, _ = signal.dlsim((a, b, c, d, 1.0 / FS), x[:m_ref])
+    np.testing.assert_allclose(ss.copy().apply(x[:m_ref]), y_ref[:, 0], rtol=1e-9,
+                               atol=1e-9 * np.abs(y_ref).max())
+    rust = per_step(lambda: ss.apply(x), m, reps, setup=ss.reset)
+    dl = per_step(lambda: signal.dlsim((a, b, c, d, 1.0 / FS), x[:m_ref]), m_ref,
+                  max(2, reps // 2))
+    num, den = signal.ss2tf(a, b, c, d)
+    lf = per_step(lambda: signal.lfilter(num[0], den, x), m, reps)
+    add("lti", f"StateSpaceFilter order {a.shape[0]} (G)", "ns/sample", rust,
+        [("scipy dlsim", dl), ("lfilter (tf form)", lf)],
+        note="lfilter: the same order as one polynomial (C loop), for scale")
+
+
+def bench_loop(q: bool, fx_step: dict, fx_lin: dict) -> None:
+    header("Closed loop: plant (Γ N=50 + order-10 G) + composite controller (F, Ĝ⁻¹F, Γ̂⁻¹, K)")
+    m = 200_000 if q else 1_000_000
+    m_py = 4_000 if q else 20_000
+    reps = 3 if q else 5
+    r = square_reference(m)
+    noise = 0.01 * np.random.default_rng(2).standard_normal(m)
+    # The pure-Python loop computes the same thing (checked to the last bit it can show).
+    plant, ctl = rust_loop(fx_step)
+    y, u, _ = pms.closed_loop(plant, ctl, r[:m_py], noise[:m_py], preview=3)
+    yp, up = PyLoop(fx_step).run(r[:m_py], noise[:m_py], preview=3)
+    dev = max(np.abs(yp - y).max(), np.abs(up - u).max())
+    assert dev <= 1e-9, f"pure-Python loop deviates from Rust by {dev}"
+    py_loop = per_step(lambda: box["L"].run(r[:m_py], noise[:m_py], preview=3), m_py, reps,
+                       setup=lambda: box.__setitem__("L", PyLoop(fx_step)))
+    results = {}
+    for label, fx in (("step", fx_step), ("linear", fx_lin)):
+        p0, c0 = rust_loop(fx)
+        ns = per_step(lambda: pms.closed_loop(box["p"], box["c"], r, noise, preview=3), m, reps,
+                      setup=lambda p0=p0, c0=c0: box.update(p=p0.copy(), c=c0.copy()))
+        results[label] = ns
+    py_tp = throughput(py_loop)
+    for label in ("step", "linear"):
+        tp = throughput(results[label])
+        add("loop", f"closed loop, Γ {label}", "steps/s", tp,
+            [("pure-Python loop", py_tp)] if label == "step" else [],
+            ">= 2e6 steps/s", tp.med >= 2e6, lower_is_better=False,
+            note=f"max |Δ| vs Python {dev:.1e}" if label == "step" else "Γ linear (default)")
+        rt = Stats(tp.med / FS, tp.lo / FS, tp.hi / FS, tp.n, tp.cpu and tp.cpu / FS)
+        add("loop", f"real-time factor @20 kHz, {label}", "x", rt, target=">= 100x",
+            ok=rt.med >= 100)
+    add("loop", "pure-Python loop", "steps/s", py_tp, note=f"{m_py} steps per repeat")
+
+
+box: dict = {}  # the objects a timed lambda works on, rebuilt by each setup (untimed)
+
+
+def _cargo() -> str | None:
+    return shutil.which("cargo") or (str(Path.home() / ".cargo/bin/cargo")
+                                     if (Path.home() / ".cargo/bin/cargo").exists() else None)
+
+
+def bench_latency(q: bool, fx_lin: dict) -> None:
+    header("Composite step latency (Rust, 10⁶ individually timed steps, Γ linear N=50)")
+    cargo = _cargo()
+    if cargo is None:
+        add("latency", "composite step", "ns", None, note="cargo not found: not measured")
+        return
+    t0 = time.perf_counter()
+    build = subprocess.run(
+        [cargo, "build", "--release", "-q", "-p", "pms-core", "--example", "latency"],
+        cwd=ROOT, capture_output=True, text=True, check=False)
+    if build.returncode != 0:
+        add("latency", "composite step", "ns", None,
+            note="cargo build failed: " + build.stderr.strip().splitlines()[-1])
+        return
+    print(f"  (example built / up to date in {time.perf_counter() - t0:.1f} s)")
+    exe = ROOT / "target" / "release" / "examples" / "latency"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "fixture.txt")
+        write_fixture(fx_lin, path)
+        runs = []
+        for _ in range(3 if q else 5):
+            out = subprocess.run([str(exe), path, "1000000"], capture_output=True, text=True,
+                                 check=True).stdout
+            line = next(ln for ln in out.splitlines() if ln.startswith("latency_ns"))
+            runs.append({k: float(v) for k, v in (t.split("=") for t in line.split()[1:])})
+    get = lambda k: Stats.of([r[k] for r in runs])
+    timer = get("timer_p50").med
+    note = f"over {len(runs)} runs; includes the timer ({timer:.0f} ns)"
+    add("latency", "composite step p50", "ns", get("p50"), note=note)
+    add("latency", "composite step p99", "ns", get("p99"))
+    p999 = get("p99.9")
+    add("latency", "composite step p99.9", "ns", p999, target="<= 2000 ns", ok=p999.med <= 2000)
+    add("latency", "composite step max", "ns", get("max"),
+        note="max: OS preemption on a shared machine dominates")
+
+
+def _sweep_run(p):
+    """One robustness run of the sweep benchmark: perturbed bench, nominal controller."""
+    fx, m, scale, gain = p
+    plant, ctl = rust_loop(fx, weight_scale=scale, gain_scale=gain)
+    r = square_reference(m)
+    y, _, r_f = pms.closed_loop(plant, ctl, r, preview=3)
+    return float(np.sqrt(np.mean((r_f - y)[m // 2:] ** 2)))
+
+
+def bench_sweep(q: bool, fx_lin: dict) -> None:
+    cores = os.cpu_count() or 1
+    header(f"pms.sweep of closed loops: 1 thread vs {cores} (this machine's cores)")
+    m = 300_000 if q else 1_000_000
+    n_runs = 2 * cores if q else 4 * cores
+    reps = 2 if q else 3
+    rng = np.random.default_rng(3)
+    params = [(fx_lin, m, float(s), float(g))
+              for s, g in zip(rng.uniform(0.9, 1.1, n_runs), rng.uniform(0.95, 1.05, n_runs))]
+    serial = [_sweep_run(p) for p in params[:2]]  # warm-up (and a check below)
+    t1, tn = [], []
+    for _ in range(reps):
+        for workers, out in ((1, t1), (cores, tn)):
+            with ThreadPoolExecutor(workers) as ex:
+                t0 = time.perf_counter()
+                res = pms.sweep(_sweep_run, params, executor=ex)
+                out.append(time.perf_counter() - t0)
+            assert res[:2] == serial
+    s1, sn = Stats.of(t1), Stats.of(tn)
+    speed = Stats.of(np.array(t1) / np.array(tn))
+    add("sweep", f"{n_runs} runs x {m} steps, 1 thread", "s", s1)
+    add("sweep", f"{n_runs} runs x {m} steps, {cores} threads", "s", sn)
+    add("sweep", f"thread speed-up ({cores} cores)", "x", speed, target=">= 1.7x",
+        ok=speed.med >= 1.7, note="per repeat t1/tN; bounded by what other load leaves free")
+
+
+def bench_design(q: bool) -> None:
+    header("Design and reproduction (end to end)")
+    synthesis = getattr(pms, "synthesis", None)
+    if synthesis is None:
+        try:
+            from pms import synthesis  # noqa: PLW0621
+        except ImportError:
+            synthesis = None
+    model_cls = getattr(pms, "PMSModel", None)
+    if synthesis is not None and hasattr(synthesis, "design_feedback") and model_cls is not None:
+        model = model_cls.paper()
+        ts = []
+        for _ in range(1 if q else 3):
+            t0 = time.perf_counter()
+            synthesis.design_feedback(model)
+            ts.append(time.perf_counter() - t0)
+            if ts[-1] > 60:
+                break
+        add("design", "piezo D-K design (design_feedback)", "s", Stats.of(ts),
+            note="PMSModel.paper(), default options")
+    else:
+        add("design", "piezo D-K design", "s", None, note="not available yet")
+    exe = shutil.which("pms", path=os.path.dirname(sys.executable)) or shutil.which("pms")
+    try:
+        from pms import cli
+
+        parser = cli.build_parser()
+        commands = next(a for a in parser._actions if a.dest == "command").choices or {}
+        has_reproduce = "reproduce" in commands
+    except Exception:  # noqa: BLE001 - any failure: the command is not usable yet
+        has_reproduce = False
+    if not has_reproduce or exe is None:
+        add("design", "pms reproduce", "s", None, note="not available yet")
+        return
+    args = ["--no-figures", "--duration-scale", "0.25", "--method", "mixsyn"] if q else []
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run = subprocess.run([exe, "reproduce", "--out", tmp, *args], capture_output=True,
+                             text=True, cwd=tmp, check=False)
+        dt = time.perf_counter() - t0
+    if run.returncode != 0:
+        tail = (run.stderr.strip().splitlines() or ["?"])[-1]
+        add("design", "pms reproduce", "s", None, note=f"failed ({run.returncode}): {tail}")
+        return
+    add("design", "pms reproduce" + (" " + " ".join(args) if args else ""), "s",
+        Stats.of([dt]), note="one run, end to end (a new process)")
+
+
+# --------------------------------------------------------------------------------- main
+SECTIONS = ("preisach", "lti", "loop", "latency", "sweep", "design")
+
+
+def machine() -> dict:
+    info = {
+        "date_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
+        "host": platform.node(),
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "load_avg": os.getloadavg() if hasattr(os, "getloadavg") else None,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "pms": pms.__version__,
+        "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
+        "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+    }
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                info["cpu"] = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return info
+
+
+def markdown(meta: dict, rows: list[Row]) -> str:
+    load = ", ".join(f"{x:.1f}" for x in meta["load_avg"] or [])
+    intro = (
+        f"Measured {meta['date_utc']} UTC on {meta['cpu']} ({meta['cores']} cores, load average "
+        f"{load} at the start), Python {meta['python']}, numpy {meta['numpy']}, scipy "
+        f"{meta['scipy']}{' (quick run)' if meta.get('quick') else ''}. "
+        "Values: median [min-max] over repeats."
+    )
+    out = [
+        intro,
+        "",
+        "| measurement | pms | unit | reference: median (pms ×) | target |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        value = r.stats.text() if r.stats else "—"
+        refs = "; ".join(f"{x.name}: {_num(x.stats.med)} (**{_num(x.ratio)}×**)" for x in r.refs)
+        verdict = {True: " ✔", False: " ✘", None: ""}[r.ok]
+        tgt = (r.target + verdict) if r.target else ""
+        name = r.name + (f" ({r.note})" if r.note else "")
+        out.append(f"| {name} | {value} | {r.unit} | {refs} | {tgt} |")
+    return "\n".join(out) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter runs (under two minutes)")
+    ap.add_argument("--json", metavar="FILE", help="write all rows and the machine as JSON")
+    ap.add_argument("--markdown", metavar="FILE", help="write the table as Markdown")
+    ap.add_argument("--only", nargs="+", choices=SECTIONS, help="run only these sections")
+    args = ap.parse_args(argv)
+    meta = machine()
+    meta["quick"] = args.quick
+    print(f"pms benchmark suite {'(quick) ' if args.quick else ''}- {meta['date_utc']} UTC, "
+          f"{meta['cpu']}, {meta['cores']} cores, load {meta['load_avg']}")
+    print(f"python {meta['python']}, numpy {meta['numpy']}, scipy {meta['scipy']}, "
+          f"OPENBLAS_CORETYPE={meta['OPENBLAS_CORETYPE']}; values: median [min-max]")
+    t_start = time.perf_counter()
+    want = set(args.only or SECTIONS)
+    fx_step = loop_fixture(50, "step")
+    fx_lin = loop_fixture(50, "linear")
+    if "preisach" in want:
+        bench_preisach(args.quick)
+    if "lti" in want:
+        bench_lti(args.quick, fx_lin)
+    if "loop" in want:
+        bench_loop(args.quick, fx_step, fx_lin)
+    if "latency" in want:
+        bench_latency(args.quick, fx_lin)
+    if "sweep" in want:
+        bench_sweep(args.quick, fx_lin)
+    if "design" in want:
+        bench_design(args.quick)
+    meta["elapsed_s"] = time.perf_counter() - t_start
+    meta["load_avg_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
+    missed = [r.name for r in ROWS if r.ok is False]
+    print(f"\n{sum(r.ok is True for r in ROWS)} targets met, {len(missed)} missed"
+          f"{': ' + ', '.join(missed) if missed else ''}; {meta['elapsed_s']:.0f} s, "
+          f"load at the end {meta['load_avg_end']}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"machine": meta, "rows": [asdict(r) for r in ROWS]},
+                                              indent=1))
+    if args.markdown:
+        Path(args.markdown).write_text(markdown(meta, ROWS))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
