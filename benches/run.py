@@ -140,20 +140,32 @@ def header(title: str) -> None:
     print(f"\n== {title}", flush=True)
 
 
-def per_step(fn: Callable[[], object], steps: int, repeats: int, setup=None, scale=1e9):
-    """Time fn() `repeats` times; returns Stats of seconds/step × scale (ns/step by default),
-    wall clock, with the median of this thread's CPU time beside it (on a shared machine the
-    gap between the two is time spent waiting for a core). `setup` (untimed) runs first."""
-    out, cpu = [], []
+@dataclass
+class Case:
+    """One timed thing: fn() processes `steps` samples; `setup` (untimed) runs before it."""
+
+    fn: Callable[[], object]
+    steps: int
+    setup: Callable[[], object] | None = None
+
+
+def interleaved(cases: list[Case], repeats: int, scale: float = 1e9) -> list[Stats]:
+    """Time every case `repeats` times, round-robin (A B C A B C ...), so that the cases being
+    compared see the same load on a shared machine. Stats of seconds/step × scale (ns/step by
+    default), wall clock, with the median from this thread's CPU time beside it (the gap
+    between the two is time spent waiting for a core)."""
+    wall = [[] for _ in cases]
+    cpu = [[] for _ in cases]
     for _ in range(repeats):
-        if setup is not None:
-            setup()
-        c0, t0 = time.thread_time(), time.perf_counter()
-        fn()
-        t1, c1 = time.perf_counter(), time.thread_time()
-        out.append((t1 - t0) / steps * scale)
-        cpu.append((c1 - c0) / steps * scale)
-    return Stats.of(out, cpu)
+        for k, c in enumerate(cases):
+            if c.setup is not None:
+                c.setup()
+            c0, t0 = time.thread_time(), time.perf_counter()
+            c.fn()
+            t1, c1 = time.perf_counter(), time.thread_time()
+            wall[k].append((t1 - t0) / c.steps * scale)
+            cpu[k].append((c1 - c0) / c.steps * scale)
+    return [Stats.of(w, c) for w, c in zip(wall, cpu)]
 
 
 def throughput(stats_ns: Stats) -> Stats:
@@ -169,26 +181,23 @@ U_MIN, U_MAX = -20.0, 120.0
 def bench_preisach(q: bool) -> None:
     header("Preisach Γ / Γ⁻¹ (ns/step; Rust on a quasi-static drive with nested reversals)")
     m = 200_000 if q else 1_000_000
-    reps, ref_reps = (3, 3) if q else (7, 5)
+    reps = 3 if q else 5
     u = drive(m)
     fwd_all, inv_all = [], []
     for n in (50, 100, 200, 1000):
-        rows = {}
+        ops, outs = {}, {}
         for mode in ("step", "linear"):
             H = pms.Preisach.gaussian(n, U_MIN, U_MAX, output_span=80.0, width=15.0,
                                       interpolation=mode)
-            y = H.copy().apply(u)
-            fwd = per_step(lambda H=H: H.apply(u), m, reps, setup=H.reset)
-            Hi = H.inverse()
-            inv = per_step(lambda Hi=Hi, y=y: Hi.apply(y), m, reps, setup=Hi.reset)
-            rows[mode] = (fwd, inv, y)
-        w = pms.Preisach.gaussian(n, U_MIN, U_MAX, output_span=80.0, width=15.0).weights
-        y_step = rows["step"][2]
-        # Reference lengths: enough for ~0.1-0.3 s per repeat.
+            outs[mode] = H.copy().apply(u)
+            ops[mode] = (H, H.inverse())
+        w = ops["step"][0].weights
+        y_step = outs["step"]
+        # Reference lengths: ~0.05-0.3 s per repeat.
         m_grid = max(60, int((1e6 if q else 4e6) / (n * n)))
         m_ginv = max(8, m_grid // 40)
         m_py = 5_000 if q else 20_000
-        # Each reference computes what Rust computed (checked), then is timed from fresh.
+        # Each reference must compute what Rust computed (checked here), then it is timed.
         np.testing.assert_allclose(NumpyRelayGrid(w).apply(u[:m_grid]), y_step[:m_grid],
                                    atol=1e-9)
         np.testing.assert_allclose(PyStaircase(w).apply(u[:m_py]), y_step[:m_py], atol=1e-9)
@@ -197,72 +206,74 @@ def bench_preisach(q: bool) -> None:
                                    hs.apply(y_step[:m_py]), atol=1e-9)
         box = {}
 
-        def fresh(cls, key, w=w, box=box):
-            return lambda: box.__setitem__(key, cls(w))
+        def ref(method, x, cls, box=box, w=w):
+            return Case(lambda: getattr(box["ref"], method)(x), len(x),
+                        lambda: box.__setitem__("ref", cls(w)))
 
-        def timed(method, x, key, cls, reps=ref_reps, box=box):
-            return per_step(lambda: getattr(box[key], method)(x), len(x), reps,
-                            setup=fresh(cls, key))
-
-        g_fwd = timed("apply", u[:m_grid], "g", NumpyRelayGrid)
-        p_fwd = timed("apply", u[:m_py], "p", PyStaircase)
-        g_inv = timed("inverse", y_step[:m_ginv], "g", NumpyRelayGrid)
-        p_inv = timed("inverse", y_step[:m_py], "p", PyStaircase)
-        for op, idx, refs in (("forward", 0, (g_fwd, p_fwd)), ("inverse", 1, (g_inv, p_inv))):
-            s = rows["step"][idx]
-            lin = rows["linear"][idx]
-            (fwd_all if idx == 0 else inv_all).extend([(n, s), (n, lin)])
+        cases = []
+        for mode in ("step", "linear"):
+            H, Hi = ops[mode]
+            y = outs[mode]
+            cases += [Case(lambda H=H: H.apply(u), m, H.reset),
+                      Case(lambda Hi=Hi, y=y: Hi.apply(y), m, Hi.reset)]
+        cases += [ref("apply", u[:m_grid], NumpyRelayGrid), ref("apply", u[:m_py], PyStaircase),
+                  ref("inverse", y_step[:m_ginv], NumpyRelayGrid),
+                  ref("inverse", y_step[:m_py], PyStaircase)]
+        s_fwd, s_inv, l_fwd, l_inv, g_fwd, p_fwd, g_inv, p_inv = interleaved(cases, reps)
+        for idx, s, lin, refs in ((0, s_fwd, l_fwd, (g_fwd, p_fwd)),
+                                  (1, s_inv, l_inv, (g_inv, p_inv))):
+            (fwd_all if idx == 0 else inv_all).extend([s, lin])
             limit = 30.0 if idx == 0 else 200.0
-            ok_n = s.med <= limit and lin.med <= limit
             tgt = f"<= {limit:.0f} ns"
+            ok_n = s.med <= limit
             if idx == 0 and n == 100:
                 tgt += ", >= 300x grid"
                 ok_n = ok_n and refs[0].med / s.med >= 300
-            add("preisach", f"Γ{'⁻¹' if idx else ''} N={n} step", "ns/step", s,
+            op = "Γ⁻¹" if idx else "Γ"
+            add("preisach", f"{op} N={n} step", "ns/step", s,
                 [("numpy grid", refs[0]), ("py staircase", refs[1])], tgt, ok_n)
-            add("preisach", f"Γ{'⁻¹' if idx else ''} N={n} linear", "ns/step", lin,
-                target=tgt.split(",")[0], ok=lin.med <= limit)
-    for label, rows_ in (("forward", fwd_all), ("inverse", inv_all)):
-        meds = [s.med for _, s in rows_]
-        print(f"  flatness in N ({label}): max/min of the medians = "
-              f"{max(meds) / min(meds):.2f}", flush=True)
+            add("preisach", f"{op} N={n} linear", "ns/step", lin, target=tgt.split(",")[0],
+                ok=lin.med <= limit)
+    for label, st in (("forward", fwd_all), ("inverse", inv_all)):
+        meds = [x.med for x in st]
+        cpus = [x.cpu for x in st]
+        print(f"  flatness in N ({label}): max/min of the medians {max(meds) / min(meds):.2f} "
+              f"(CPU time {max(cpus) / min(cpus):.2f})", flush=True)
 
 
 def bench_lti(q: bool, fx: dict) -> None:
     header("LTI steppers vs scipy (ns/sample; same coefficients, same input)")
     m = 200_000 if q else 1_000_000
-    reps = 3 if q else 7
+    reps = 5 if q else 9
     x = np.random.default_rng(1).standard_normal(m)
-    for n_sec in (1, 5, 10):
-        sos = signal.butter(2 * n_sec, 0.1, output="sos")
+    filters = [(f"SosFilter {k} section{'s' * (k > 1)}", signal.butter(2 * k, 0.1, output="sos"))
+               for k in (1, 3, 5, 10)]
+    filters += [(f"SosFilter F ({len(fx['prefilter'])} sec, fixture)", fx["prefilter"]),
+                (f"SosFilter Ĝ⁻¹F ({len(fx['inverse_filter'])} sec, fixture)",
+                 fx["inverse_filter"])]
+    for label, sos in filters:
         f = pms.SosFilter(sos)
         np.testing.assert_allclose(f.copy().apply(x[:10_000]), signal.sosfilt(sos, x[:10_000]),
                                    rtol=1e-9, atol=1e-12)
-        rust = per_step(lambda f=f: f.apply(x), m, reps, setup=f.reset)
-        ref = per_step(lambda sos=sos: signal.sosfilt(sos, x), m, reps)
-        add("lti", f"SosFilter {n_sec} section{'s' * (n_sec > 1)}", "ns/sample", rust,
-            [("scipy sosfilt", ref)], ">= 1.0x sosfilt", rust.med <= ref.med)
-    for label, key in (("F (fixture)", "prefilter"), ("inverse filter (fixture)", "inverse_filter")):
-        sos = fx[key]
-        f = pms.SosFilter(sos)
-        rust = per_step(lambda f=f: f.apply(x), m, reps, setup=f.reset)
-        ref = per_step(lambda sos=sos: signal.sosfilt(sos, x), m, reps)
-        add("lti", f"SosFilter {label}, {len(sos)} sec", "ns/sample", rust,
-            [("scipy sosfilt", ref)], ">= 1.0x sosfilt", rust.med <= ref.med)
+        rust, ref = interleaved([Case(lambda f=f: f.apply(x), m, f.reset),
+                                 Case(lambda sos=sos: signal.sosfilt(sos, x), m)], reps)
+        add("lti", label, "ns/sample", rust, [("scipy sosfilt", ref)], ">= 1.0x sosfilt",
+            rust.med <= ref.med)
     a, b, c, d = fx["plant"]
     ss = pms.StateSpaceFilter(a, b, c, d)
     m_ref = 20_000 if q else 100_000
     _, y_ref, _ = signal.dlsim((a, b, c, d, 1.0 / FS), x[:m_ref])
     np.testing.assert_allclose(ss.copy().apply(x[:m_ref]), y_ref[:, 0], rtol=1e-9,
                                atol=1e-9 * np.abs(y_ref).max())
-    rust = per_step(lambda: ss.apply(x), m, reps, setup=ss.reset)
-    dl = per_step(lambda: signal.dlsim((a, b, c, d, 1.0 / FS), x[:m_ref]), m_ref,
-                  max(2, reps // 2))
     num, den = signal.ss2tf(a, b, c, d)
-    lf = per_step(lambda: signal.lfilter(num[0], den, x), m, reps)
+    rust, dl, lf = interleaved([
+        Case(lambda: ss.apply(x), m, ss.reset),
+        Case(lambda: signal.dlsim((a, b, c, d, 1.0 / FS), x[:m_ref]), m_ref),
+        Case(lambda: signal.lfilter(num[0], den, x), m),
+    ], max(3, reps // 2))
     add("lti", f"StateSpaceFilter order {a.shape[0]} (G)", "ns/sample", rust,
-        [("scipy dlsim", dl), ("lfilter (tf form)", lf)],
-        note="lfilter: the same order as one polynomial (C loop), for scale")
+        [("scipy dlsim", dl), ("lfilter on tf(G)", lf)],
+        note="lfilter: the same order as one polynomial (a C loop, ill-conditioned), for scale")
 
 
 def bench_loop(q: bool, fx_step: dict, fx_lin: dict) -> None:
@@ -272,23 +283,25 @@ def bench_loop(q: bool, fx_step: dict, fx_lin: dict) -> None:
     reps = 3 if q else 5
     r = square_reference(m)
     noise = 0.01 * np.random.default_rng(2).standard_normal(m)
-    # The pure-Python loop computes the same thing (checked to the last bit it can show).
+    # The pure-Python loop computes the same thing: checked equal before timing.
     plant, ctl = rust_loop(fx_step)
     y, u, _ = pms.closed_loop(plant, ctl, r[:m_py], noise[:m_py], preview=3)
     yp, up = PyLoop(fx_step).run(r[:m_py], noise[:m_py], preview=3)
     dev = max(np.abs(yp - y).max(), np.abs(up - u).max())
     assert dev <= 1e-9, f"pure-Python loop deviates from Rust by {dev}"
-    py_loop = per_step(lambda: box["L"].run(r[:m_py], noise[:m_py], preview=3), m_py, reps,
-                       setup=lambda: box.__setitem__("L", PyLoop(fx_step)))
-    results = {}
+    box = {}
+    cases = []
     for label, fx in (("step", fx_step), ("linear", fx_lin)):
         p0, c0 = rust_loop(fx)
-        ns = per_step(lambda: pms.closed_loop(box["p"], box["c"], r, noise, preview=3), m, reps,
-                      setup=lambda p0=p0, c0=c0: box.update(p=p0.copy(), c=c0.copy()))
-        results[label] = ns
-    py_tp = throughput(py_loop)
-    for label in ("step", "linear"):
-        tp = throughput(results[label])
+        cases.append(Case(lambda label=label: pms.closed_loop(*box[label], r, noise, preview=3),
+                          m, lambda p0=p0, c0=c0, label=label: box.__setitem__(
+                              label, (p0.copy(), c0.copy()))))
+    cases.append(Case(lambda: box["py"].run(r[:m_py], noise[:m_py], preview=3), m_py,
+                      lambda: box.__setitem__("py", PyLoop(fx_step))))
+    step_ns, lin_ns, py_ns = interleaved(cases, reps)
+    py_tp = throughput(py_ns)
+    for label, ns in (("step", step_ns), ("linear", lin_ns)):
+        tp = throughput(ns)
         add("loop", f"closed loop, Γ {label}", "steps/s", tp,
             [("pure-Python loop", py_tp)] if label == "step" else [],
             ">= 2e6 steps/s", tp.med >= 2e6, lower_is_better=False,
@@ -296,10 +309,7 @@ def bench_loop(q: bool, fx_step: dict, fx_lin: dict) -> None:
         rt = Stats(tp.med / FS, tp.lo / FS, tp.hi / FS, tp.n, tp.cpu and tp.cpu / FS)
         add("loop", f"real-time factor @20 kHz, {label}", "x", rt, target=">= 100x",
             ok=rt.med >= 100)
-    add("loop", "pure-Python loop", "steps/s", py_tp, note=f"{m_py} steps per repeat")
-
-
-box: dict = {}  # the objects a timed lambda works on, rebuilt by each setup (untimed)
+    add("loop", "pure-Python loop (step)", "steps/s", py_tp, note=f"{m_py} steps per repeat")
 
 
 def _cargo() -> str | None:

@@ -1,8 +1,8 @@
 //! `CompositeController` and `closed_loop`: the paper's composite controller over the core blocks.
-use crate::lti::{extract_lti, finite, signal};
+use crate::lti::{extract_lti, finite, signal_view};
 use crate::plant::PyPlant;
 use crate::preisach::PyPreisachInverse;
-use numpy::PyArray1;
+use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pms_core::composite::{closed_loop as core_loop, Composite, CompositeConfig, LoopBuffers};
 use pms_core::lti::Lti;
 use pms_core::preisach::PreisachInverse;
@@ -98,8 +98,8 @@ impl PyCompositeController {
         r: &Bound<'py, PyAny>,
         y: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let r = signal(r, "r")?;
-        let y = signal(y, "y")?;
+        let r = signal_view(r, "r")?;
+        let y = signal_view(y, "y")?;
         if r.len() != y.len() {
             return Err(PyValueError::new_err(format!(
                 "r and y must have the same length, got {} and {}",
@@ -107,9 +107,23 @@ impl PyCompositeController {
                 y.len()
             )));
         }
+        let (r, y) = (
+            r.as_slice().expect("C-contiguous"),
+            y.as_slice().expect("C-contiguous"),
+        );
         let c = &mut self.inner;
-        let u = py.detach(move || r.iter().zip(&y).map(|(r, y)| c.step(*r, *y)).collect());
-        Ok(PyArray1::from_vec(py, u))
+        // Output in numpy's memory (see lti::run: fresh Rust Vecs cost page faults).
+        let out = PyArray1::<f64>::zeros(py, r.len(), false);
+        {
+            let mut rw = out.readwrite();
+            let u = rw.as_slice_mut().expect("new array");
+            py.detach(|| {
+                for ((u, r), y) in u.iter_mut().zip(r).zip(y) {
+                    *u = c.step(*r, *y);
+                }
+            });
+        }
+        Ok(out)
     }
 
     /// Every block back to rest, fault cleared, last u back to 0 V (clamped into range).
@@ -177,15 +191,17 @@ fn closed_loop<'py>(
     noise: Option<&Bound<'py, PyAny>>,
     preview: i64,
 ) -> PyResult<Trace<'py>> {
-    let r = signal(r, "r")?;
+    let r = signal_view(r, "r")?;
+    let n = r.len();
+    // Absent noise and the outputs live in numpy's memory (see lti::run).
     let noise = match noise {
-        Some(n) if !n.is_none() => signal(n, "noise")?,
-        _ => vec![0.0; r.len()],
+        Some(v) if !v.is_none() => signal_view(v, "noise")?,
+        _ => PyArray1::<f64>::zeros(py, n, false).readonly(),
     };
-    if noise.len() != r.len() {
+    if noise.len() != n {
         return Err(PyValueError::new_err(format!(
             "r and noise must have the same length, got {} and {}",
-            r.len(),
+            n,
             noise.len()
         )));
     }
@@ -203,29 +219,26 @@ fn closed_loop<'py>(
     let mut c = controller.borrow_mut();
     let (p, c) = (&mut p.inner, &mut c.inner);
     let preview = preview as usize;
-    let (y, u, rf) = py.detach(move || {
-        let n = r.len();
-        let (mut y, mut u, mut rf) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        core_loop(
-            p,
-            c,
-            &r,
-            &noise,
-            preview,
-            LoopBuffers {
-                y: &mut y,
-                u: &mut u,
-                r_f: &mut rf,
-            },
-        )
-        .expect("validated above");
-        (y, u, rf)
-    });
-    Ok((
-        PyArray1::from_vec(py, y),
-        PyArray1::from_vec(py, u),
-        PyArray1::from_vec(py, rf),
-    ))
+    let (y, u, rf) = (
+        PyArray1::<f64>::zeros(py, n, false),
+        PyArray1::<f64>::zeros(py, n, false),
+        PyArray1::<f64>::zeros(py, n, false),
+    );
+    {
+        let (mut yw, mut uw, mut rw) = (y.readwrite(), u.readwrite(), rf.readwrite());
+        let out = LoopBuffers {
+            y: yw.as_slice_mut().expect("new array"),
+            u: uw.as_slice_mut().expect("new array"),
+            r_f: rw.as_slice_mut().expect("new array"),
+        };
+        let (r, noise) = (
+            r.as_slice().expect("C-contiguous"),
+            noise.as_slice().expect("C-contiguous"),
+        );
+        py.detach(move || core_loop(p, c, r, noise, preview, out))
+            .expect("validated above");
+    }
+    Ok((y, u, rf))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -3,7 +3,10 @@
 //! Also the array helpers the other binding files of this family use (plant, composite):
 //! everything is converted and checked before any state is touched.
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArray1,
+    PyUntypedArrayMethods,
+};
 use pms_core::lti::{
     Lookahead, Lti, LtiError, Sos, StateSpace, MAX_ORDER, MAX_SECTIONS, POLE_TOLERANCE,
 };
@@ -32,21 +35,41 @@ pub(crate) fn to_f64(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<usize>
     Ok((shape, data))
 }
 
-/// A finite 1-D float64 signal, or a ValueError naming `name`.
-pub(crate) fn signal(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
-    let (shape, data) = to_f64(obj, name)?;
-    if shape.len() != 1 {
+/// A finite 1-D float64 signal as a read-only numpy view (no copy when `obj` already is a
+/// C-contiguous float64 array), or a ValueError naming `name`. The batch paths read it with
+/// the GIL released: copying multi-MB inputs into fresh `Vec`s costs page faults (see [`run`]).
+pub(crate) fn signal_view<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+) -> PyResult<PyReadonlyArray1<'py, f64>> {
+    let np = obj.py().import("numpy")?;
+    let kwargs = [("dtype", "float64"), ("order", "C")].into_py_dict(obj.py())?;
+    let arr = np
+        .call_method("asarray", (obj,), Some(&kwargs))
+        .map_err(|e| {
+            PyValueError::new_err(format!("{name}: cannot convert to a float64 array ({e})"))
+        })?;
+    let arr = arr
+        .cast_into::<PyArrayDyn<f64>>()
+        .map_err(|_| PyValueError::new_err(format!("{name}: not a numeric array")))?;
+    if arr.ndim() != 1 {
         return Err(PyValueError::new_err(format!(
-            "{name} must be 1-D, got shape {shape:?}"
+            "{name} must be 1-D, got shape {:?}",
+            arr.shape()
         )));
     }
+    let view = arr
+        .cast_into::<PyArray1<f64>>()
+        .map_err(|_| PyValueError::new_err(format!("{name} must be 1-D")))?
+        .readonly();
+    let data = view.as_slice().expect("C-contiguous by construction");
     if let Some(i) = data.iter().position(|v| !v.is_finite()) {
         return Err(PyValueError::new_err(format!(
             "{name} must be finite (entry {i} is {})",
             data[i]
         )));
     }
-    Ok(data)
+    Ok(view)
 }
 
 /// A finite float scalar, or a ValueError naming `name`.
@@ -73,13 +96,23 @@ fn lti_err(e: LtiError) -> PyErr {
     PyValueError::new_err(msg)
 }
 
-/// Step `f` over `x` with the GIL released; `x` has already been validated.
-pub(crate) fn run<P: Process<f64> + Send>(py: Python<'_>, f: &mut P, x: &[f64]) -> Vec<f64> {
-    py.detach(|| {
-        let mut y = vec![0.0; x.len()];
-        f.block(x, &mut y);
-        y
-    })
+/// Step `f` over `x` with the GIL released, into a new numpy array; `x` has been validated.
+///
+/// The output is allocated by numpy, not as a Rust `Vec`: a fresh multi-MB `Vec` is handed to
+/// the OS page by page (measured ~1 page fault per 4 KB, ~7 ns per sample on a VM), numpy's
+/// allocator reuses its memory.
+pub(crate) fn run<'py, P: Process<f64> + Send>(
+    py: Python<'py>,
+    f: &mut P,
+    x: &[f64],
+) -> Bound<'py, PyArray1<f64>> {
+    let out = PyArray1::<f64>::zeros(py, x.len(), false);
+    {
+        let mut rw = out.readwrite();
+        let y = rw.as_slice_mut().expect("a new array is contiguous");
+        py.detach(|| f.block(x, y));
+    }
+    out
 }
 
 /// Biquad cascade (scipy's (n, 6) SOS layout), stepped like `scipy.signal.sosfilt`.
@@ -140,8 +173,8 @@ impl PySosFilter {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = signal(x, "x")?;
-        Ok(PyArray1::from_vec(py, run(py, &mut self.inner, &x)))
+        let x = signal_view(x, "x")?;
+        Ok(run(py, &mut self.inner, x.as_slice().expect("contiguous")))
     }
 
     /// Back to rest (zero state).
@@ -284,8 +317,8 @@ impl PyStateSpaceFilter {
         py: Python<'py>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let u = signal(u, "u")?;
-        Ok(PyArray1::from_vec(py, run(py, &mut self.inner, &u)))
+        let u = signal_view(u, "u")?;
+        Ok(run(py, &mut self.inner, u.as_slice().expect("contiguous")))
     }
 
     /// Back to x = 0.

@@ -1,5 +1,5 @@
 //! `Plant`: the bench simulator u → clamp → Γ (Preisach) → G (SosFilter | StateSpaceFilter) → y.
-use crate::lti::{extract_lti, finite, run, signal};
+use crate::lti::{extract_lti, finite, run, signal_view};
 use crate::preisach::PyPreisach;
 use numpy::PyArray1;
 use pms_core::lti::Lti;
@@ -48,8 +48,8 @@ impl PyPlant {
         py: Python<'py>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let u = signal(u, "u")?;
-        Ok(PyArray1::from_vec(py, run(py, &mut self.inner, &u)))
+        let u = signal_view(u, "u")?;
+        Ok(run(py, &mut self.inner, u.as_slice().expect("contiguous")))
     }
 
     /// Back to rest: Γ at negative saturation, G at x = 0.
