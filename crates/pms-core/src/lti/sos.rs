@@ -214,10 +214,53 @@ impl Sos {
     }
 }
 
+impl Sos {
+    /// `block` for exactly `N` sections: with the count known at compile time the section loop
+    /// unrolls and the registers stay in CPU registers across samples instead of round-tripping
+    /// through memory every sample (the same operations in the same order: bit-identical).
+    #[inline(always)]
+    fn block_n<const N: usize>(&mut self, x: &[f64], y: &mut [f64]) {
+        let sec: [Biquad; N] = core::array::from_fn(|k| self.coeffs.sections[k]);
+        let mut st: [[f64; 2]; N] = core::array::from_fn(|k| self.state.s[k]);
+        for (xi, yi) in x.iter().zip(y.iter_mut()) {
+            let mut v = *xi;
+            for (b, s) in sec.iter().zip(st.iter_mut()) {
+                let (out, next) = b.step(*s, v);
+                *s = next;
+                v = out;
+            }
+            *yi = v;
+        }
+        self.state.s[..N].copy_from_slice(&st);
+    }
+}
+
 impl Process<f64> for Sos {
     #[inline]
     fn process(&mut self, x: f64) -> f64 {
         crate::process::SplitProcess::process(&self.coeffs, &mut self.state, x)
+    }
+
+    fn block(&mut self, x: &[f64], y: &mut [f64]) {
+        match self.coeffs.n {
+            1 => self.block_n::<1>(x, y),
+            2 => self.block_n::<2>(x, y),
+            3 => self.block_n::<3>(x, y),
+            4 => self.block_n::<4>(x, y),
+            5 => self.block_n::<5>(x, y),
+            6 => self.block_n::<6>(x, y),
+            7 => self.block_n::<7>(x, y),
+            8 => self.block_n::<8>(x, y),
+            9 => self.block_n::<9>(x, y),
+            10 => self.block_n::<10>(x, y),
+            11 => self.block_n::<11>(x, y),
+            12 => self.block_n::<12>(x, y),
+            _ => {
+                for (xi, yi) in x.iter().zip(y.iter_mut()) {
+                    *yi = self.process(*xi);
+                }
+            }
+        }
     }
 }
 
@@ -290,6 +333,33 @@ mod tests {
         // normalisation by a0
         let c = SosCoeffs::new(&[[2.0, 4.0, 6.0, 2.0, -1.0, 0.5]]).unwrap();
         assert_eq!(c.sections()[0].row(), [1.0, 2.0, 3.0, 1.0, -0.5, 0.25]);
+    }
+
+    #[test]
+    fn block_equals_process_for_every_section_count() {
+        let x: [f64; 64] = core::array::from_fn(|k| libm::sin(0.37 * k as f64) + 0.1);
+        for n in 1..=MAX_SECTIONS {
+            let rows: [[f64; 6]; MAX_SECTIONS] = core::array::from_fn(|k| {
+                [
+                    0.2 + 0.01 * k as f64,
+                    0.1,
+                    -0.05,
+                    1.0,
+                    -0.9 + 0.02 * k as f64,
+                    0.3,
+                ]
+            });
+            let mut a = Sos::new(&rows[..n]).unwrap();
+            let mut b = a;
+            let mut ya = [0.0; 64];
+            // in two blocks, so the state carries over between calls
+            a.block(&x[..20], &mut ya[..20]);
+            a.block(&x[20..], &mut ya[20..]);
+            for (xi, yi) in x.iter().zip(ya.iter()) {
+                assert_eq!(b.process(*xi), *yi, "n = {n}");
+            }
+            assert_eq!(a, b, "n = {n}");
+        }
     }
 
     #[test]
