@@ -3,7 +3,10 @@
     python benches/run.py [--quick] [--json FILE] [--markdown FILE] [--only SECTION ...]
 
 Every number is min / median / max over repeats, measured in this one process on this machine;
-ratios compare medians measured moments apart on the same input. Rows:
+ratios compare medians of cases timed round-robin on the same input. Beside each wall-clock
+number is the median from the thread's CPU time: on a shared machine wall clock includes time
+spent waiting for a core, so pass/fail verdicts use the CPU-time medians where there are
+some (for the latency and the sweep rows, wall clock: that is what they are about). Rows:
 
 * Preisach Γ (forward) and Γ⁻¹ (inverse), ns/step at N = 50, 100, 200, 1000, against the naive
   numpy relay grid and the pure-Python staircase of bench_preisach.py (step model: the same
@@ -23,6 +26,7 @@ built). The machine may be shared: read the spread, and the load average printed
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import platform
@@ -87,7 +91,8 @@ def _num(x: float, digits: int = 3) -> str:
 class Ref:
     name: str
     stats: Stats
-    ratio: float  # how many times better the pms number is (>1: pms faster)
+    ratio: float  # how many times better the pms number is (>1: pms faster), wall medians
+    cpu_ratio: float | None = None  # the same from the CPU-time medians
 
 
 @dataclass
@@ -106,13 +111,16 @@ ROWS: list[Row] = []
 
 
 def add(section, name, unit, stats, refs=(), target="", ok=None, note="", lower_is_better=True):
-    """Record and print one row; ratios from the medians."""
+    """Record and print one row; ratios from the medians (wall, and CPU time)."""
     rr = []
     for rname, rstats in refs:
         if stats is None or rstats is None:
             continue
         ratio = rstats.med / stats.med if lower_is_better else stats.med / rstats.med
-        rr.append(Ref(rname, rstats, float(ratio)))
+        cpu_ratio = None
+        if stats.cpu and rstats.cpu:
+            cpu_ratio = rstats.cpu / stats.cpu if lower_is_better else stats.cpu / rstats.cpu
+        rr.append(Ref(rname, rstats, float(ratio), cpu_ratio))
     row = Row(section, name, unit, stats, rr, target, ok, note)
     ROWS.append(row)
     print(_format(row), flush=True)
@@ -121,7 +129,8 @@ def add(section, name, unit, stats, refs=(), target="", ok=None, note="", lower_
 
 def _format(row: Row) -> str:
     value = row.stats.text() if row.stats else "-"
-    refs = "; ".join(f"{r.name} {_num(r.stats.med)} ({_num(r.ratio)}x)" for r in row.refs)
+    refs = "; ".join(f"{r.name} {_num(r.stats.med)} ({_num(r.ratio)}x"
+                     + (f", cpu {_num(r.cpu_ratio)}x)" if r.cpu_ratio else ")") for r in row.refs)
     verdict = {True: "MET", False: "MISSED", None: ""}[row.ok]
     tgt = f"target {row.target} {verdict}".strip() if row.target else ""
     parts = [f"  {row.name:<30} {value:>30} {row.unit:<10}"]
@@ -166,6 +175,11 @@ def interleaved(cases: list[Case], repeats: int, scale: float = 1e9) -> list[Sta
             wall[k].append((t1 - t0) / c.steps * scale)
             cpu[k].append((c1 - c0) / c.steps * scale)
     return [Stats.of(w, c) for w, c in zip(wall, cpu)]
+
+
+def best(s: Stats) -> float:
+    """The number a verdict uses: the CPU-time median if there is one, else the wall median."""
+    return s.cpu if s.cpu else s.med
 
 
 def throughput(stats_ns: Stats) -> Stats:
@@ -225,15 +239,15 @@ def bench_preisach(q: bool) -> None:
             (fwd_all if idx == 0 else inv_all).extend([s, lin])
             limit = 30.0 if idx == 0 else 200.0
             tgt = f"<= {limit:.0f} ns"
-            ok_n = s.med <= limit
+            ok_n = best(s) <= limit
             if idx == 0 and n == 100:
                 tgt += ", >= 300x grid"
-                ok_n = ok_n and refs[0].med / s.med >= 300
+                ok_n = ok_n and best(refs[0]) / best(s) >= 300
             op = "Γ⁻¹" if idx else "Γ"
             add("preisach", f"{op} N={n} step", "ns/step", s,
                 [("numpy grid", refs[0]), ("py staircase", refs[1])], tgt, ok_n)
             add("preisach", f"{op} N={n} linear", "ns/step", lin, target=tgt.split(",")[0],
-                ok=lin.med <= limit)
+                ok=best(lin) <= limit)
     for label, st in (("forward", fwd_all), ("inverse", inv_all)):
         meds = [x.med for x in st]
         cpus = [x.cpu for x in st]
@@ -258,7 +272,7 @@ def bench_lti(q: bool, fx: dict) -> None:
         rust, ref = interleaved([Case(lambda f=f: f.apply(x), m, f.reset),
                                  Case(lambda sos=sos: signal.sosfilt(sos, x), m)], reps)
         add("lti", label, "ns/sample", rust, [("scipy sosfilt", ref)], ">= 1.0x sosfilt",
-            rust.med <= ref.med)
+            best(rust) <= best(ref))
     a, b, c, d = fx["plant"]
     ss = pms.StateSpaceFilter(a, b, c, d)
     m_ref = 20_000 if q else 100_000
@@ -304,11 +318,11 @@ def bench_loop(q: bool, fx_step: dict, fx_lin: dict) -> None:
         tp = throughput(ns)
         add("loop", f"closed loop, Γ {label}", "steps/s", tp,
             [("pure-Python loop", py_tp)] if label == "step" else [],
-            ">= 2e6 steps/s", tp.med >= 2e6, lower_is_better=False,
+            ">= 2e6 steps/s", best(tp) >= 2e6, lower_is_better=False,
             note=f"max |Δ| vs Python {dev:.1e}" if label == "step" else "Γ linear (default)")
         rt = Stats(tp.med / FS, tp.lo / FS, tp.hi / FS, tp.n, tp.cpu and tp.cpu / FS)
         add("loop", f"real-time factor @20 kHz, {label}", "x", rt, target=">= 100x",
-            ok=rt.med >= 100)
+            ok=best(rt) >= 100)
     add("loop", "pure-Python loop (step)", "steps/s", py_tp, note=f"{m_py} steps per repeat")
 
 
@@ -362,30 +376,45 @@ def _sweep_run(p):
     return float(np.sqrt(np.mean((r_f - y)[m // 2:] ** 2)))
 
 
+def _probe(_):
+    """GIL-free C work (hashlib releases the GIL on large buffers): what the cores give now."""
+    hashlib.sha256(_PROBE_DATA).digest()
+
+
+_PROBE_DATA = b"\x5a" * 20_000_000
+
+
 def bench_sweep(q: bool, fx_lin: dict) -> None:
     cores = os.cpu_count() or 1
     header(f"pms.sweep of closed loops: 1 thread vs {cores} (this machine's cores)")
     m = 300_000 if q else 1_000_000
     n_runs = 2 * cores if q else 4 * cores
-    reps = 2 if q else 3
+    reps = 3 if q else 5
     rng = np.random.default_rng(3)
     params = [(fx_lin, m, float(s), float(g))
               for s, g in zip(rng.uniform(0.9, 1.1, n_runs), rng.uniform(0.95, 1.05, n_runs))]
     serial = [_sweep_run(p) for p in params[:2]]  # warm-up (and a check below)
-    t1, tn = [], []
+    times = {key: [] for key in ("s1", "sn", "p1", "pn")}
     for _ in range(reps):
-        for workers, out in ((1, t1), (cores, tn)):
+        # Interleaved: the probe shows how many cores the machine actually gives right now.
+        for workers, s_key, p_key in ((1, "s1", "p1"), (cores, "sn", "pn")):
             with ThreadPoolExecutor(workers) as ex:
                 t0 = time.perf_counter()
                 res = pms.sweep(_sweep_run, params, executor=ex)
-                out.append(time.perf_counter() - t0)
+                times[s_key].append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                list(ex.map(_probe, range(2 * cores)))
+                times[p_key].append(time.perf_counter() - t0)
             assert res[:2] == serial
-    s1, sn = Stats.of(t1), Stats.of(tn)
-    speed = Stats.of(np.array(t1) / np.array(tn))
-    add("sweep", f"{n_runs} runs x {m} steps, 1 thread", "s", s1)
-    add("sweep", f"{n_runs} runs x {m} steps, {cores} threads", "s", sn)
+    t = {k: np.array(v) for k, v in times.items()}
+    speed = Stats.of(t["s1"] / t["sn"])
+    probe = Stats.of(t["p1"] / t["pn"])
+    add("sweep", f"{n_runs} runs x {m} steps, 1 thread", "s", Stats.of(t["s1"]))
+    add("sweep", f"{n_runs} runs x {m} steps, {cores} threads", "s", Stats.of(t["sn"]))
     add("sweep", f"thread speed-up ({cores} cores)", "x", speed, target=">= 1.7x",
-        ok=speed.med >= 1.7, note="per repeat t1/tN; bounded by what other load leaves free")
+        ok=speed.med >= 1.7, note="per repeat t1/tN")
+    add("sweep", "same, GIL-free C probe (sha256)", "x", probe,
+        note="what the cores allowed at that moment: the sweep cannot beat it")
 
 
 def bench_design(q: bool) -> None:
@@ -475,16 +504,22 @@ def markdown(meta: dict, rows: list[Row]) -> str:
     out = [
         intro,
         "",
-        "| measurement | pms | unit | reference: median (pms ×) | target |",
-        "|---|---|---|---|---|",
+        "| measurement | pms: median [min-max] | pms: CPU time | unit | reference: median (pms ×) "
+        + "| target |",
+        "|---|---|---|---|---|---|",
     ]
     for r in rows:
         value = r.stats.text() if r.stats else "—"
-        refs = "; ".join(f"{x.name}: {_num(x.stats.med)} (**{_num(x.ratio)}×**)" for x in r.refs)
+        refs = "; ".join(
+            f"{x.name}: {_num(x.stats.med)} (**{_num(x.ratio)}×**"
+            + (f", CPU {_num(x.cpu_ratio)}×)" if x.cpu_ratio else ")")
+            for x in r.refs
+        )
         verdict = {True: " ✔", False: " ✘", None: ""}[r.ok]
         tgt = (r.target + verdict) if r.target else ""
         name = r.name + (f" ({r.note})" if r.note else "")
-        out.append(f"| {name} | {value} | {r.unit} | {refs} | {tgt} |")
+        cpu = _num(r.stats.cpu) if r.stats and r.stats.cpu else ""
+        out.append(f"| {name} | {value} | {cpu} | {r.unit} | {refs} | {tgt} |")
     return "\n".join(out) + "\n"
 
 
