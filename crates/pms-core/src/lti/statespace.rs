@@ -97,6 +97,37 @@ impl StateSpaceCoeffs {
     /// x ← A x + B u.
     #[inline]
     pub fn advance(&self, state: &mut StateSpaceState, u: f64) {
+        // Orders up to 12 (every plant and controller of this library) with the order known at
+        // compile time: the loops unroll, no 32-entry scratch is zeroed, and rows overlap in the
+        // pipeline. Same operations in the same order as the general loop: bit-identical.
+        match self.n {
+            0 => {}
+            1 => self.advance_n::<1>(state, u),
+            2 => self.advance_n::<2>(state, u),
+            3 => self.advance_n::<3>(state, u),
+            4 => self.advance_n::<4>(state, u),
+            5 => self.advance_n::<5>(state, u),
+            6 => self.advance_n::<6>(state, u),
+            7 => self.advance_n::<7>(state, u),
+            8 => self.advance_n::<8>(state, u),
+            9 => self.advance_n::<9>(state, u),
+            10 => self.advance_n::<10>(state, u),
+            11 => self.advance_n::<11>(state, u),
+            12 => self.advance_n::<12>(state, u),
+            _ => self.advance_any(state, u),
+        }
+    }
+
+    #[inline(always)]
+    fn advance_n<const N: usize>(&self, state: &mut StateSpaceState, u: f64) {
+        let x: [f64; N] = core::array::from_fn(|j| state.x[j]);
+        for i in 0..N {
+            let row = &self.a[i][..N];
+            state.x[i] = row.iter().zip(&x).map(|(a, x)| a * x).sum::<f64>() + self.b[i] * u;
+        }
+    }
+
+    fn advance_any(&self, state: &mut StateSpaceState, u: f64) {
         let n = self.n;
         let mut next = [0.0; MAX_ORDER];
         for (i, nx) in next[..n].iter_mut().enumerate() {
@@ -231,6 +262,25 @@ mod tests {
         // pure gain
         let mut g = StateSpace::new(&[], &[], &[], 2.5).unwrap();
         assert_eq!(g.process(2.0), 5.0);
+    }
+
+    #[test]
+    fn unrolled_orders_equal_the_general_loop() {
+        for n in 1..=MAX_ORDER {
+            let a: Vec<f64> = (0..n * n)
+                .map(|k| 0.5 / n as f64 * libm::cos(k as f64))
+                .collect();
+            let b: Vec<f64> = (0..n).map(|k| 1.0 + 0.1 * k as f64).collect();
+            let c: Vec<f64> = (0..n).map(|k| libm::sin(k as f64 + 0.5)).collect();
+            let s = StateSpaceCoeffs::new(&a, &b, &c, 0.0).unwrap();
+            let (mut x1, mut x2) = (StateSpaceState::default(), StateSpaceState::default());
+            for k in 0..50 {
+                let u = libm::sin(0.3 * k as f64);
+                s.advance(&mut x1, u);
+                s.advance_any(&mut x2, u);
+                assert_eq!(x1, x2, "n = {n}");
+            }
+        }
     }
 
     #[test]
