@@ -8,6 +8,7 @@ from pms import _core, synthesis
 from pms._core import CompositeController, Plant, SosFilter, StateSpaceFilter, closed_loop
 from pms.discretize import discretize, feedforward_filters, group_delay_samples
 from pms.hysteresis import Preisach, PreisachInverse
+from pms.identify import identify_model
 from pms.plant import PMSModel
 from pms.sweep import sweep  # the function shadows the submodule name: pms.sweep(fn, params)
 from pms.synthesis import design_feedback, to_discrete
@@ -28,6 +29,7 @@ __all__ = [
     "discretize",
     "feedforward_filters",
     "group_delay_samples",
+    "identify_model",
     "sweep",
     "synthesis",
     "to_discrete",
