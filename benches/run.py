@@ -454,8 +454,12 @@ def bench_design(q: bool) -> None:
     args = ["--no-figures", "--duration-scale", "0.25", "--method", "mixsyn"] if q else []
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        run = subprocess.run([exe, "reproduce", "--out", tmp, *args], capture_output=True,
-                             text=True, cwd=tmp, check=False)
+        try:
+            run = subprocess.run([exe, "reproduce", "--out", tmp, *args], capture_output=True,
+                                 text=True, cwd=tmp, check=False, timeout=3600)
+        except subprocess.TimeoutExpired:
+            add("design", "pms reproduce", "s", None, note="did not finish within an hour")
+            return
         dt = time.perf_counter() - t0
     if run.returncode != 0:
         tail = (run.stderr.strip().splitlines() or ["?"])[-1]
