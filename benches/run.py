@@ -287,7 +287,7 @@ def bench_lti(q: bool, fx: dict) -> None:
     ], max(3, reps // 2))
     add("lti", f"StateSpaceFilter order {a.shape[0]} (G)", "ns/sample", rust,
         [("scipy dlsim", dl), ("lfilter on tf(G)", lf)],
-        note="lfilter: the same order as one polynomial (a C loop, ill-conditioned), for scale")
+        note="lfilter: G as one order-10 polynomial, a C loop, for scale")
 
 
 def bench_loop(q: bool, fx_step: dict, fx_lin: dict) -> None:
@@ -319,7 +319,7 @@ def bench_loop(q: bool, fx_step: dict, fx_lin: dict) -> None:
         add("loop", f"closed loop, Γ {label}", "steps/s", tp,
             [("pure-Python loop", py_tp)] if label == "step" else [],
             ">= 2e6 steps/s", best(tp) >= 2e6, lower_is_better=False,
-            note=f"max |Δ| vs Python {dev:.1e}" if label == "step" else "Γ linear (default)")
+            note=f"max |Δ| vs Python {dev:.1e}" if label == "step" else "the default model")
         rt = Stats(tp.med / FS, tp.lo / FS, tp.hi / FS, tp.n, tp.cpu and tp.cpu / FS)
         add("loop", f"real-time factor @20 kHz, {label}", "x", rt, target=">= 100x",
             ok=best(rt) >= 100)
