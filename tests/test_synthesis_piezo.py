@@ -4,7 +4,7 @@ import control
 import numpy as np
 import pms
 import pytest
-from pms.synthesis import freqresp
+from pms.synthesis import PIEZO_BLOCKS, closed_loop_mu, freqresp
 from pms.synthesis.discrete import to_discrete
 from pms.synthesis.piezo import (
     design_feedback,
@@ -26,7 +26,17 @@ def design(model):
 
 @pytest.fixture(scope="module")
 def design6(model):
-    return design_feedback(model, order=6, d_orders=(2,))
+    return design_feedback(model, order=6, d_orders=(2,), polish=False)
+
+
+@pytest.fixture(scope="module")
+def design_ref(model):
+    return design_feedback(model, reference_hz=600.0, d_orders=(0,))
+
+
+def _dense(lo_hz=1e-3, hi_hz=1e6, n=4000):
+    """An analysis grid independent of (and denser than) the one the design used."""
+    return np.logspace(np.log10(2 * np.pi * lo_hz), np.log10(2 * np.pi * hi_hz), n)
 
 
 def test_gain_sector_of_a_nearly_linear_operator():
@@ -76,10 +86,24 @@ def test_design_meets_its_targets(design, model):
     assert m["stable"]
     assert m["S_20hz"] <= 0.12  # what w1 asks for: 1/|w1(j2π·20)| = 0.114
     assert design.robust_stability["all_stable"]
-    assert np.isfinite(design.mu_peak)
+    assert design.robust_stability["mu_peak"] < 1.0
+    assert len(design.omega) >= 2000 and design.mu_peak < 1.0
     assert len(design.history) >= 2 and all("mu_peak" in h for h in design.history)
     # the returned margins are those of k_h·G·K with the full (creep) plant
     assert loop_margins(model.G(), design.K, design.k_h)["gm"] == pytest.approx(m["gm"])
+
+
+def test_four_state_robust_performance_on_a_dense_grid(design):
+    """Issue-4 target, checked independently: robust-performance µ < 1 with the ≤ 4-state K on
+    4000 points from 1 mHz to 1 MHz and at ω → ∞ (the feedthrough), the loop built from P."""
+    assert design.K.nstates <= 4
+    mu, _ = closed_loop_mu(design.P, design.K, PIEZO_BLOCKS, _dense())
+    assert mu.max() < 1.0
+    assert mu.max() == pytest.approx(design.mu_peak, abs=5e-3)
+    mu_inf, _ = closed_loop_mu(design.P, design.K, PIEZO_BLOCKS, [1e10])
+    assert mu_inf[0] < 1.0
+    # the full-order D-K controller itself does not get there (µ ≈ 1.05): the polish does
+    assert design.mu_peak_full > design.mu_peak
 
 
 def test_six_state_controller_is_robust(design6):
@@ -122,13 +146,25 @@ def test_tracking_through_the_real_hysteresis(design, model):
     assert np.max(np.abs(r - y)[settled & (t > 0.05)]) < 1.0
 
 
-def test_reference_aware_design_lowers_S_at_the_reference(model, design):
-    """The resonant term in w1 pulls |S(j2π·600)| from ≈ 2 down to ≈ 0.3 while the loop stays
-    stable over the whole slope range (robust *performance* is not kept: µ > 1, see report)."""
-    ref = design_feedback(model, reference_hz=600.0, d_orders=(0,))
-    assert ref.margins["stable"] and ref.robust_stability["all_stable"]
-    assert ref.margins["S_600hz"] < 0.35
+def test_reference_aware_design_lowers_S_at_the_reference(model, design, design_ref):
+    """The resonant term in w1 pulls |S(j2π·600)| from ≈ 2 down to ≤ 0.05 with ≤ 4 states while
+    the loop stays robustly stable over the slope range (robust *performance* against the
+    reference-aware weight is not kept: µ > 1, reported, not asserted)."""
+    ref = design_ref
+    assert ref.K.nstates <= 4
     assert design.margins["S_600hz"] > 1.0
+    assert ref.margins["stable"] and ref.robust_stability["all_stable"]
+    # |S| at 600 Hz from the loop itself, with the full (creep) plant
+    L = complex(freqresp(ref.k_h * control.ss(model.G()) * ref.K, [2 * np.pi * 600])[0, 0, 0])
+    assert abs(1 / (1 + L)) <= 0.05
+    assert ref.margins["S_600hz"] == pytest.approx(abs(1 / (1 + L)))
+    # robust stability µ = max |w_u T| (T of k_h G_ev K) on a dense grid, computed directly
+    w = np.sort(np.append(_dense(), 2 * np.pi * 600 * np.linspace(0.99, 1.01, 201)))
+    Lj = ref.k_h * freqresp(model.G_ev(), w)[:, 0, 0] * freqresp(ref.K, w)[:, 0, 0]
+    rs = np.max(np.abs(ref.w_u * Lj / (1 + Lj)))
+    assert rs < 1.0
+    assert rs == pytest.approx(ref.robust_stability["mu_peak"], rel=0.02)
+    assert ref.margins["gm"] > 1.2
 
 
 def test_paper_eq27_check(model):

@@ -23,6 +23,7 @@ import numpy as np
 
 from .dk import check_omega, closed_loop_mu, dk_iteration, freqresp
 from .hinf import as_statespace, hinf, lft_lower
+from .polish import polish_controller
 from .reduce import reduce
 
 __all__ = [
@@ -259,9 +260,10 @@ class FeedbackDesign:
 
 def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=None,
                     wr: float = 0.1, wn: float = 1e-4, reference_hz: float | None = None,
-                    reference_gain: float = 5.0, reference_zeta: float = 0.05,
+                    reference_gain: float = 25.0, reference_zeta: float = 0.002,
                     min_excursion: float = 0.25, simplify: bool = True, omega=None,
                     max_iter: int = 8, d_orders=(2, 0), fast_hz: float = 1e4,
+                    polish: bool = True, omega_check=None,
                     progress: bool = False) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -289,13 +291,23 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
     ``d_orders``; ``"mixsyn"`` one H∞ synthesis on the same plant (all channels lumped in one
     full block). Each K_full is reduced to ≤ ``order`` states (modes above ``fast_hz``
     residualised first, then balanced truncation keeping DC, and a |T|-weighted refit), and the
-    reduced controller with the smallest robust-performance µ is returned with its K_full.
+    reduced controller with the smallest robust-performance µ is kept with its K_full. With
+    ``polish`` its poles, zeros and gain are then tuned (order kept) to lower µ on the dense
+    grid ``omega_check`` (:func:`~pms.synthesis.polish.polish_controller`), accepting only
+    steps that keep the loop stable for every slope in [0.01 k_min, k_max] with the full G.
+
+    Grids: ``omega`` (rad/s, default 160 points, 0.01 Hz – 10 kHz) is the D-K grid; every µ
+    reported (``mu_peak``, ``mu_peak_full``, ``mu``, the robust-stability µ) is computed on
+    ``omega_check`` (default 2000 log-spaced points, 0.01 Hz – 100 kHz, plus a ±2 % band of 81
+    points around ``reference_hz``), which is also returned as ``omega``.
 
     Returns a :class:`FeedbackDesign` with ``K`` (reduced; u = K·(r − y), V per µm), ``K_full``,
     ``k_h``, ``w_u``, ``hysteresis`` (the whole sector), ``mu_peak`` (robust-performance µ of the
-    reduced K on ``omega``), ``mu_peak_full``, ``gamma``, ``history``, ``margins`` (of k_h·G·K:
-    stable, gm, pm, crossover_hz, S_20hz, S_600hz), ``weights``, ``robust_stability``
-    (closed-loop stability of k·G·K for k over [k_min, k_max] and down to 1 % of k_min).
+    reduced K on ``omega_check``), ``mu_peak_full``, ``gamma``, ``history``, ``margins`` (of
+    k_h·G·K: stable, gm, pm, crossover_hz, S_20hz, S_600hz), ``weights``, ``robust_stability``
+    (closed-loop stability of k·G·K for k over [k_min, k_max] and down to 1 % of k_min, and
+    ``mu_peak``: the robust-stability µ, max over ω of |w_u k_h K G/(1 + k_h K G)| on the design
+    plant, < 1 ⇔ stable for every complex gain k_h(1 + w_u Δ), |Δ| ≤ 1).
     """
     if method not in ("dk", "mixsyn"):
         raise ValueError(f"method must be 'dk' or 'mixsyn', got {method!r}")
@@ -323,6 +335,12 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
         if reference_hz is not None:
             omega = np.sort(np.append(omega, 2 * np.pi * reference_hz * np.linspace(0.9, 1.1, 21)))
     omega = check_omega(omega)
+    if omega_check is None:
+        omega_check = np.logspace(np.log10(2 * np.pi * 0.01), np.log10(2 * np.pi * 1e5), 2000)
+        if reference_hz is not None:
+            omega_check = np.sort(np.append(
+                omega_check, 2 * np.pi * reference_hz * np.linspace(0.98, 1.02, 81)))
+    omega_check = check_omega(omega_check)
     designs = []  # (K_full, gamma, history, µ of K_full)
     if method == "dk":
         for d_order in d_orders:
@@ -343,16 +361,40 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
         if best is None or mu.max() < best[1].max():
             best = (K, mu, K_full, gamma, history, mu_full)
     K, mu, K_full, gamma, history, mu_full = best
-    margins = loop_margins(G_full, K, hg.k_h)
     gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
-    rs = [loop_margins(G_full, K, k)["stable"] for k in gains]
+
+    def slopes_stable(Kc):
+        return all(_feedback_stable(G_full, Kc, k) for k in gains)
+
+    if polish and np.isfinite(mu.max()):
+        try:
+            K, mu = polish_controller(P, K, PIEZO_BLOCKS, omega_check,
+                                      extra_stable=slopes_stable)
+        except ValueError:  # a structure the polish does not handle: keep the reduction
+            mu = closed_loop_mu(P, K, PIEZO_BLOCKS, omega_check)[0]
+    elif np.isfinite(mu.max()):
+        mu = closed_loop_mu(P, K, PIEZO_BLOCKS, omega_check)[0]
+    else:
+        mu = np.full(len(omega_check), np.inf)
+    mu_full = float(closed_loop_mu(P, K_full, PIEZO_BLOCKS, omega_check,
+                                   check_stability=False)[0].max())
+    margins = loop_margins(G_full, K, hg.k_h)
+    rs = [_feedback_stable(G_full, K, k) for k in gains]
+    M = freqresp(lft_lower(P, K, 1, 1), omega_check)
     return FeedbackDesign(
         K=K, K_full=K_full, k_h=hg.k_h, w_u=hg.w_u, hysteresis=hg, mu_peak=float(mu.max()),
-        mu_peak_full=float(mu_full), gamma=float(gamma), history=history, margins=margins,
+        mu_peak_full=mu_full, gamma=float(gamma), history=history, margins=margins,
         weights={"w1": w1_design, "w2": w2, "wr": wr, "wn": wn, "w_u": hg.w_u, "k_h": hg.k_h},
-        method=method, P=P, omega=omega, mu=mu,
-        robust_stability={"gains": gains, "stable": rs, "all_stable": bool(all(rs))},
+        method=method, P=P, omega=omega_check, mu=mu,
+        robust_stability={"gains": gains, "stable": rs, "all_stable": bool(all(rs)),
+                          "mu_peak": float(np.abs(M[:, 0, 0]).max())},
     )
+
+
+def _feedback_stable(G, K, k: float) -> bool:
+    """Closed-loop stability of u = K (r − y), y = k G u."""
+    cl = control.feedback(k * control.ss(G) * control.ss(K), 1)
+    return not cl.nstates or bool(np.max(np.linalg.eigvals(np.asarray(cl.A)).real) < 0)
 
 
 def _stable_loop(P, K) -> bool:
