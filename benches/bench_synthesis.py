@@ -48,9 +48,18 @@ def main() -> None:
           f"µ = {d.mu_peak_full:.3f}; K {d.K.nstates} states µ = {d.mu_peak:.3f} (target < 1)")
     print(f"  |S(j2π·20)| = {m['S_20hz']:.3f} (target ≤ 0.12), |S(j2π·600)| = {m['S_600hz']:.2f}, "
           f"gm = {m['gm']:.2f}, pm = {m['pm']:.1f}°, crossover {m['crossover_hz']:.0f} Hz, "
-          f"robustly stable over the slope range: {d.robust_stability['all_stable']}")
-    t6, d6 = timed(lambda: design_feedback(model, order=6, d_orders=(2,)))
-    print(f"  order ≤ 6: K {d6.K.nstates} states µ = {d6.mu_peak:.3f}, "
+          f"robustly stable over the slope range: {d.robust_stability['all_stable']}, "
+          f"robust-stability µ = {d.robust_stability['mu_peak']:.3f} "
+          f"(µ on {len(d.omega)} points up to {d.omega[-1] / (2 * np.pi):.0f} Hz)")
+    tr, dr = timed(lambda: design_feedback(model, reference_hz=600.0))
+    mr = dr.margins
+    print(f"reference-aware (600 Hz): K {dr.K.nstates} states, |S(j2π·600)| = "
+          f"{mr['S_600hz']:.4f} (target ≲ 0.05), robust-stability µ = "
+          f"{dr.robust_stability['mu_peak']:.3f}, robust-performance µ = {dr.mu_peak:.3f}, "
+          f"|S(j2π·20)| = {mr['S_20hz']:.3f}, gm = {mr['gm']:.2f}, pm = {mr['pm']:.1f}°, "
+          f"stable over the slope range: {dr.robust_stability['all_stable']} ({tr:.1f} s)")
+    t6, d6 = timed(lambda: design_feedback(model, order=6, d_orders=(2,), polish=False))
+    print(f"  order ≤ 6 (reduction only, no polish): K {d6.K.nstates} states µ = {d6.mu_peak:.3f}, "
           f"|S(j2π·20)| = {d6.margins['S_20hz']:.3f} ({t6:.1f} s)")
 
     # µ on a frequency grid of a random stable 4 × 4 system (smooth in ω, as in D-K)

@@ -7,6 +7,7 @@ python-control gives H∞ synthesis over SLICOT; the structured singular value a
 * :func:`mu_upper_bound` — D-scaling upper bound of µ for full complex (non-square) blocks.
 * :func:`dk_iteration` — µ-synthesis; :func:`closed_loop_mu` — µ of F_l(P, K) on a grid.
 * :func:`reduce` — fast-mode stripping + balanced truncation with slow/unstable modes kept.
+* :func:`polish_controller` — fixed-order µ polish of a reduced SISO controller.
 * :func:`design_feedback` — the piezo K_FB; :func:`paper_eq27_check` — the paper's eq. (27).
 * :func:`to_discrete` — Tustin hand-off to the Rust ``SosFilter`` / ``StateSpaceFilter``.
 """
@@ -26,6 +27,7 @@ from .piezo import (
     paper_eq27_controller,
     piezo_plant,
 )
+from .polish import polish_controller
 from .reduce import reduce
 
 __all__ = [
@@ -47,6 +49,7 @@ __all__ = [
     "paper_eq27_check",
     "paper_eq27_controller",
     "piezo_plant",
+    "polish_controller",
     "reduce",
     "to_discrete",
 ]

@@ -83,8 +83,9 @@ def hysteresis_gain(H, u_min: float | None = None, u_max: float | None = None, *
     least ``min_excursion``·(u_max − u_min) apart gives a slope. Excursions must be bounded
     below: right after a reversal a Preisach operator with a bounded density has zero slope, so
     the incremental gain of an arbitrarily small excursion is 0 and no gain sector with k_min > 0
-    would cover it; the default (10 % of the range, 14 V for the paper's amplifier) is the
-    smallest excursion for which the uncertainty model is required to hold.
+    would cover it; ``min_excursion`` is the smallest excursion for which the uncertainty model
+    is required to hold (this function's default, 10 %, is 14 V on the paper's amplifier;
+    :func:`design_feedback` uses 25 %, the paper's 20 µm peak-to-peak sine, and says why).
 
     ``H`` is not modified (a copy is stepped).
     """
@@ -263,7 +264,7 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
                     reference_gain: float = 25.0, reference_zeta: float = 0.002,
                     min_excursion: float = 0.25, simplify: bool = True, omega=None,
                     max_iter: int = 8, d_orders=(2, 0), fast_hz: float = 1e4,
-                    polish: bool = True, omega_check=None,
+                    polish: bool | None = None, omega_check=None,
                     progress: bool = False) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -281,8 +282,21 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
       both derived by :func:`hysteresis_gain` from ``model.hysteresis`` over
       [model.u_min, model.u_max] for excursions ≥ ``min_excursion`` of the range. w_u is a
       constant: Γ is rate independent, so its gain uncertainty does not depend on frequency.
+      Why 0.25: the sector must cover the signals the loop is used with, and the paper's
+      smallest is its 20 µm peak-to-peak sine; at the major loop's chord slope (80 µm / 140 V)
+      that is 35 V, 25 % of the paper amplifier's 140 V span (the 40 µm square steps are 50 %).
+      On the paper model this gives k ∈ [0.362, 0.659] µm/V, k_h = 0.511, w_u = 0.290; at
+      10 % (8 µm) w_u would be 0.59, at 50 % 0.13. Below some excursion no sector with
+      k_min > 0 exists (see :func:`hysteresis_gain`), so the threshold is part of the spec:
+      lower it for smaller reference excursions and expect a more conservative controller.
     * ``reference_hz``: reference-aware design, w1 + reference_weight(reference_hz,
-      reference_gain, reference_zeta) asks |S(j2π·reference_hz)| ≤ 1/reference_gain.
+      reference_gain, reference_zeta) asks |S(j2π·reference_hz)| ≤ 1/reference_gain (default
+      25: ≤ 0.04). The term is narrow (ζ = 0.002, a ±0.2 % band): an internal model of a known
+      sine, not a wide-band demand that would fight the 792 Hz resonance next to it. Robust
+      performance against this weight is not reachable with ≤ 4 states (µ ≈ 1.4 on the paper
+      model); what is kept is robust stability (``robust_stability["mu_peak"]`` < 1) and the
+      loop's stability over the slope range. Discretise such a K with ``prewarp_hz`` =
+      reference_hz (Tustin moves 600 Hz by 2 Hz at 20 kHz otherwise, more than the band).
 
     The design uses ``model.G_ev()`` (no creep; the creep is a slow ≈10 % gain change with unity
     high-frequency gain that the integral action removes) when ``simplify`` and the model has
@@ -292,7 +306,7 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
     full block). Each K_full is reduced to ≤ ``order`` states (modes above ``fast_hz``
     residualised first, then balanced truncation keeping DC, and a |T|-weighted refit), and the
     reduced controller with the smallest robust-performance µ is kept with its K_full. With
-    ``polish`` its poles, zeros and gain are then tuned (order kept) to lower µ on the dense
+    ``polish`` (default: for ``method="dk"`` only, so that "mixsyn" stays plain H∞) its poles, zeros and gain are then tuned (order kept) to lower µ on the dense
     grid ``omega_check`` (:func:`~pms.synthesis.polish.polish_controller`), accepting only
     steps that keep the loop stable for every slope in [0.01 k_min, k_max] with the full G.
 
@@ -366,6 +380,8 @@ def design_feedback(model, *, method: str = "dk", order: int = 4, w1=None, w2=No
     def slopes_stable(Kc):
         return all(_feedback_stable(G_full, Kc, k) for k in gains)
 
+    if polish is None:
+        polish = method == "dk"
     if polish and np.isfinite(mu.max()):
         try:
             K, mu = polish_controller(P, K, PIEZO_BLOCKS, omega_check,

@@ -1,0 +1,66 @@
+"""Fixed-order µ polish: it lowers µ (checked independently), keeps order and stability,
+respects an acceptance test, and rejects what it cannot handle."""
+
+import control
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pms.synthesis import PIEZO_BLOCKS, closed_loop_mu, freqresp, hinf, piezo_plant
+from pms.synthesis.piezo import paper_w1, paper_w2
+from pms.synthesis.polish import _sigma_max, polish_controller
+
+W = np.logspace(-1, 6, 600)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    """A lightly damped second-order stage in the piezo loop's weights; the central H∞
+    controller (4 states, tuned for the lumped problem) has robust-performance µ ≈ 1.45."""
+    G = control.tf([2e6], [1, 2 * 0.05 * 3000, 3000**2])
+    P = piezo_plant(G, 0.5, 0.3, paper_w1(), paper_w2(), 0.1, 1e-4)
+    return P, hinf(P, 1, 1).K
+
+
+def test_polish_lowers_mu_keeps_order_and_stability(problem):
+    P, K = problem
+    mu0 = closed_loop_mu(P, K, PIEZO_BLOCKS, W)[0].max()
+    Kp, mu = polish_controller(P, K, PIEZO_BLOCKS, W, rounds=2, max_nfev=300)
+    assert Kp.nstates == K.nstates
+    # closed_loop_mu raises on an unstable loop, so this also checks stability
+    mu_check = closed_loop_mu(P, Kp, PIEZO_BLOCKS, W)[0]
+    np.testing.assert_allclose(mu, mu_check, rtol=1e-6)
+    assert mu.max() < 0.8 * mu0 and mu.max() < 1.0
+
+
+def test_rejected_candidates_leave_the_start(problem):
+    P, K = problem
+    Kp, mu = polish_controller(P, K, PIEZO_BLOCKS, W, rounds=1, max_nfev=50,
+                               extra_stable=lambda _: False)
+    np.testing.assert_allclose(freqresp(Kp, W), freqresp(K, W), rtol=1e-8)
+    np.testing.assert_allclose(mu, closed_loop_mu(P, K, PIEZO_BLOCKS, W)[0], rtol=1e-8)
+
+
+def test_polish_bad_input(problem):
+    P, K = problem
+    with pytest.raises(ValueError, match="SISO"):
+        polish_controller(P, control.append(control.ss(K), control.ss(K)), PIEZO_BLOCKS, W)
+    with pytest.raises(ValueError, match="right-half-plane"):
+        polish_controller(P, control.ss(control.tf([1, -10], [1, 1e-4])), PIEZO_BLOCKS, W)
+    with pytest.raises(ValueError, match="slow"):
+        polish_controller(P, control.ss(control.tf([1, 10], [1, 100])), PIEZO_BLOCKS, W)
+    with pytest.raises(ValueError, match="stabilise"):
+        polish_controller(P, -K, PIEZO_BLOCKS, W)
+    with pytest.raises(ValueError, match="omega"):
+        polish_controller(P, K, PIEZO_BLOCKS, [])
+
+
+@settings(max_examples=25, deadline=None)
+@given(p=st.integers(1, 4), q=st.integers(1, 4), seed=st.integers(0, 2**32 - 1))
+def test_sigma_max_matches_the_svd(p, q, seed):
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(20, p, q)) + 1j * rng.normal(size=(20, p, q))
+    M[0] = 0.0  # the zero matrix (p = 0 in the cubic's scaling)
+    M[1] = np.outer(np.ones(p), np.ones(q))  # rank one, repeated eigenvalues of the Gram
+    np.testing.assert_allclose(_sigma_max(M), np.linalg.norm(M, ord=2, axis=(1, 2)),
+                               rtol=1e-9, atol=1e-12)
