@@ -35,8 +35,9 @@ def test_polish_lowers_mu_keeps_order_and_stability(problem):
 
 def test_rejected_candidates_leave_the_start(problem):
     P, K = problem
-    Kp, mu = polish_controller(P, K, PIEZO_BLOCKS, W, rounds=1, max_nfev=50,
-                               extra_stable=lambda _: False)
+    Kp, mu = polish_controller(
+        P, K, PIEZO_BLOCKS, W, rounds=1, max_nfev=50, extra_stable=lambda _: False
+    )
     np.testing.assert_allclose(freqresp(Kp, W), freqresp(K, W), rtol=1e-8)
     np.testing.assert_allclose(mu, closed_loop_mu(P, K, PIEZO_BLOCKS, W)[0], rtol=1e-8)
 
@@ -62,5 +63,6 @@ def test_sigma_max_matches_the_svd(p, q, seed):
     M = rng.normal(size=(20, p, q)) + 1j * rng.normal(size=(20, p, q))
     M[0] = 0.0  # the zero matrix (p = 0 in the cubic's scaling)
     M[1] = np.outer(np.ones(p), np.ones(q))  # rank one, repeated eigenvalues of the Gram
-    np.testing.assert_allclose(_sigma_max(M), np.linalg.norm(M, ord=2, axis=(1, 2)),
-                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        _sigma_max(M), np.linalg.norm(M, ord=2, axis=(1, 2)), rtol=1e-9, atol=1e-12
+    )

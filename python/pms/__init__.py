@@ -6,8 +6,11 @@ user-facing API and rad/s inside transfer functions.
 
 from pms import _core, synthesis
 from pms._core import CompositeController, Plant, SosFilter, StateSpaceFilter, closed_loop
+from pms.composite import CompositeDesign, design_composite, design_pid_notch, simulate_closed_loop
 from pms.discretize import discretize, feedforward_filters, group_delay_samples
+from pms.experiments import reproduce
 from pms.hysteresis import Preisach, PreisachInverse
+from pms.identify import identify_model
 from pms.plant import PMSModel
 from pms.synthesis import design_feedback, to_discrete
 
@@ -15,6 +18,7 @@ __version__ = _core.__version__
 
 __all__ = [
     "CompositeController",
+    "CompositeDesign",
     "PMSModel",
     "Plant",
     "Preisach",
@@ -23,10 +27,15 @@ __all__ = [
     "StateSpaceFilter",
     "__version__",
     "closed_loop",
+    "design_composite",
     "design_feedback",
+    "design_pid_notch",
     "discretize",
     "feedforward_filters",
     "group_delay_samples",
+    "identify_model",
+    "reproduce",
+    "simulate_closed_loop",
     "synthesis",
     "to_discrete",
 ]

@@ -70,18 +70,25 @@ class _Param:
         g = num[0] / den[0]
         self.sign = np.sign(g)
         # θ = log of [|g|, zero quadratics (a, b)…, zero linears c…, pole quadratics, pole linears]
-        self.theta0 = np.log(np.array([abs(g)] + [x for q in zp[0] for x in q] + list(zp[1])
-                                      + [x for q in pp[0] for x in q] + list(pp[1])))
+        self.theta0 = np.log(
+            np.array(
+                [abs(g)]
+                + [x for q in zp[0] for x in q]
+                + list(zp[1])
+                + [x for q in pp[0] for x in q]
+                + list(pp[1])
+            )
+        )
 
     def _split(self, th):
         i = 1
-        zq = th[i:i + 2 * self.nzq].reshape(-1, 2)
+        zq = th[i : i + 2 * self.nzq].reshape(-1, 2)
         i += 2 * self.nzq
-        zl = th[i:i + self.nzl]
+        zl = th[i : i + self.nzl]
         i += self.nzl
-        pq = th[i:i + 2 * self.npq].reshape(-1, 2)
+        pq = th[i : i + 2 * self.npq].reshape(-1, 2)
         i += 2 * self.npq
-        pl = th[i:i + self.npl]
+        pl = th[i : i + self.npl]
         return self.sign * np.exp(th[0]), np.exp(zq), np.exp(zl), np.exp(pq), np.exp(pl)
 
     def response(self, th, s):
@@ -117,8 +124,8 @@ class _Param:
         num, den = self.polys(th)
         n = len(den) - 1
         sc = w0 ** np.arange(n + 1)  # coefficient of s^(n-k) times w0^(n-k), normalised
-        dh = den * sc[::-1] / (den[0] * w0 ** n)
-        nh = np.concatenate([np.zeros(n + 1 - len(num)), num]) * sc[::-1] / (den[0] * w0 ** n)
+        dh = den * sc[::-1] / (den[0] * w0**n)
+        nh = np.concatenate([np.zeros(n + 1 - len(num)), num]) * sc[::-1] / (den[0] * w0**n)
         Dk = nh[0]
         rest = nh[1:] - Dk * dh[1:]
         A = np.zeros((n, n))
@@ -181,8 +188,13 @@ def _sigma_max(M):
         ps = np.where(p > 0, p, 1.0)
         aa, bb, cc = (a - q) / ps, (b - q) / ps, (c - q) / ps
         xx, yy, zz = x / ps, y / ps, z / ps
-        det = (aa * bb * cc + 2 * (xx * zz * np.conj(yy)).real
-               - aa * np.abs(zz) ** 2 - bb * np.abs(yy) ** 2 - cc * np.abs(xx) ** 2)
+        det = (
+            aa * bb * cc
+            + 2 * (xx * zz * np.conj(yy)).real
+            - aa * np.abs(zz) ** 2
+            - bb * np.abs(yy) ** 2
+            - cc * np.abs(xx) ** 2
+        )
         phi = np.arccos(np.clip(det / 2, -1.0, 1.0)) / 3
         lam = q + 2 * p * np.cos(phi)
         return np.sqrt(np.maximum(lam, 0.0))
@@ -218,8 +230,17 @@ class _LoopPoles:
         return bool(np.max(np.linalg.eigvals(Acl).real) < 0)
 
 
-def polish_controller(P, K, blocks, omega, *, rounds: int = 4, power: float = 60.0,
-                      max_nfev: int = 400, extra_stable=None):
+def polish_controller(
+    P,
+    K,
+    blocks,
+    omega,
+    *,
+    rounds: int = 4,
+    power: float = 60.0,
+    max_nfev: int = 400,
+    extra_stable=None,
+):
     """Tune a SISO controller's poles, zeros and gain (order kept) to lower µ of F_l(P, K).
 
     Parameters
@@ -261,13 +282,17 @@ def polish_controller(P, K, blocks, omega, *, rounds: int = 4, power: float = 60
             return np.inf
         M = _closed(Pj, par.response(t, s), nz, nw) * dl / dr
         sv = _sigma_max(M) / ref
-        return float(np.log(np.mean(sv ** power)) / power)
+        return float(np.log(np.mean(sv**power)) / power)
 
     for _ in range(rounds):
         args = (d[:, row_blk][:, :, None], d[:, col_blk][:, None, :], best_peak)
-        r = minimize(cost, th, args=args, method="Nelder-Mead",
-                     options={"maxfev": max_nfev, "xatol": 1e-4, "fatol": 1e-6,
-                              "adaptive": True})
+        r = minimize(
+            cost,
+            th,
+            args=args,
+            method="Nelder-Mead",
+            options={"maxfev": max_nfev, "xatol": 1e-4, "fatol": 1e-6, "adaptive": True},
+        )
         cand = par.ss(r.x)
         if not _stable(P, cand) or (extra_stable is not None and not extra_stable(cand)):
             break
