@@ -348,7 +348,8 @@ def design_feedback(
     reduced controller with the smallest robust-performance µ is kept with its K_full. With
     ``polish`` (default: for ``method="dk"`` only, so that "mixsyn" stays plain H∞) its poles, zeros and gain are then tuned (order kept) to lower µ on the dense
     grid ``omega_check`` (:func:`~pms.synthesis.polish.polish_controller`), accepting only
-    steps that keep the loop stable for every slope in [0.01 k_min, k_max] with the full G.
+    steps that keep the loop stable for every slope in [0.01 k_min, k_max] with the full G and
+    the robust-stability µ below max(0.8, that of the reduction).
 
     Grids: ``omega`` (rad/s, default 160 points, 0.01 Hz – 10 kHz) is the D-K grid; every µ
     reported (``mu_peak``, ``mu_peak_full``, ``mu``, the robust-stability µ) is computed on
@@ -438,14 +439,22 @@ def design_feedback(
     K, mu, K_full, gamma, history, mu_full = best
     gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
 
-    def slopes_stable(Kc):
-        return all(_feedback_stable(G_full, Kc, k) for k in gains)
+    def rs_mu(Kc):
+        return float(np.abs(freqresp(lft_lower(P, Kc, 1, 1), omega_check)[:, 0, 0]).max())
+
+    # robust performance µ ≥ robust stability µ, but when it is above 1 anyway (the
+    # reference-aware weight) lowering it can spend the stability margin: a polish step must
+    # keep the robust-stability µ below max(0.8, the reduction's)
+    rs_cap = max(0.8, rs_mu(K)) if np.isfinite(mu.max()) else np.inf
+
+    def acceptable(Kc):
+        return rs_mu(Kc) <= rs_cap and all(_feedback_stable(G_full, Kc, k) for k in gains)
 
     if polish is None:
         polish = method == "dk"
     if polish and np.isfinite(mu.max()):
         try:
-            K, mu = polish_controller(P, K, PIEZO_BLOCKS, omega_check, extra_stable=slopes_stable)
+            K, mu = polish_controller(P, K, PIEZO_BLOCKS, omega_check, extra_stable=acceptable)
         except ValueError:  # a structure the polish does not handle: keep the reduction
             mu = closed_loop_mu(P, K, PIEZO_BLOCKS, omega_check)[0]
     elif np.isfinite(mu.max()):

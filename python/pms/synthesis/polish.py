@@ -22,6 +22,7 @@ from __future__ import annotations
 import control
 import numpy as np
 from scipy.optimize import minimize
+from scipy.special import logsumexp
 
 from .dk import check_omega, freqresp
 from .hinf import as_statespace, lft_lower
@@ -237,8 +238,8 @@ def polish_controller(
     omega,
     *,
     rounds: int = 4,
-    power: float = 60.0,
-    max_nfev: int = 400,
+    power: float = 500.0,
+    max_nfev: int = 800,
     extra_stable=None,
 ):
     """Tune a SISO controller's poles, zeros and gain (order kept) to lower µ of F_l(P, K).
@@ -281,8 +282,9 @@ def polish_controller(
         if not loop.stable(*par.arrays(t, w0)):
             return np.inf
         M = _closed(Pj, par.response(t, s), nz, nw) * dl / dr
-        sv = _sigma_max(M) / ref
-        return float(np.log(np.mean(sv**power)) / power)
+        # power mean of σ̄/ref, (mean sv^p)^(1/p), in log-sum-exp form (no overflow for large p)
+        lsv = np.log(np.maximum(_sigma_max(M), 1e-300) / ref)
+        return float((logsumexp(power * lsv) - np.log(lsv.size)) / power)
 
     for _ in range(rounds):
         args = (d[:, row_blk][:, :, None], d[:, col_blk][:, None, :], best_peak)
