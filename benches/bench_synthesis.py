@@ -41,17 +41,36 @@ def main() -> None:
         t, d = timed(lambda: design_feedback(model))
         times.append(t)
     times = np.array(times)
-    print(f"piezo D-K design (order ≤ 4): median {np.median(times):.2f} s, "
-          f"spread {times.min():.2f}–{times.max():.2f} s over {a.repeats} runs (target < 30 s)")
+    print(
+        f"piezo D-K design (order ≤ 4): median {np.median(times):.2f} s, "
+        f"spread {times.min():.2f}–{times.max():.2f} s over {a.repeats} runs (target < 30 s)"
+    )
     m = d.margins
-    print(f"  k_h = {d.k_h:.4f} µm/V, w_u = {d.w_u:.3f}; K_full {d.K_full.nstates} states "
-          f"µ = {d.mu_peak_full:.3f}; K {d.K.nstates} states µ = {d.mu_peak:.3f} (target < 1)")
-    print(f"  |S(j2π·20)| = {m['S_20hz']:.3f} (target ≤ 0.12), |S(j2π·600)| = {m['S_600hz']:.2f}, "
-          f"gm = {m['gm']:.2f}, pm = {m['pm']:.1f}°, crossover {m['crossover_hz']:.0f} Hz, "
-          f"robustly stable over the slope range: {d.robust_stability['all_stable']}")
-    t6, d6 = timed(lambda: design_feedback(model, order=6, d_orders=(2,)))
-    print(f"  order ≤ 6: K {d6.K.nstates} states µ = {d6.mu_peak:.3f}, "
-          f"|S(j2π·20)| = {d6.margins['S_20hz']:.3f} ({t6:.1f} s)")
+    print(
+        f"  k_h = {d.k_h:.4f} µm/V, w_u = {d.w_u:.3f}; K_full {d.K_full.nstates} states "
+        f"µ = {d.mu_peak_full:.3f}; K {d.K.nstates} states µ = {d.mu_peak:.3f} (target < 1)"
+    )
+    print(
+        f"  |S(j2π·20)| = {m['S_20hz']:.3f} (target ≤ 0.12), |S(j2π·600)| = {m['S_600hz']:.2f}, "
+        f"gm = {m['gm']:.2f}, pm = {m['pm']:.1f}°, crossover {m['crossover_hz']:.0f} Hz, "
+        f"robustly stable over the slope range: {d.robust_stability['all_stable']}, "
+        f"robust-stability µ = {d.robust_stability['mu_peak']:.3f} "
+        f"(µ on {len(d.omega)} points up to {d.omega[-1] / (2 * np.pi):.0f} Hz)"
+    )
+    tr, dr = timed(lambda: design_feedback(model, reference_hz=600.0))
+    mr = dr.margins
+    print(
+        f"reference-aware (600 Hz): K {dr.K.nstates} states, |S(j2π·600)| = "
+        f"{mr['S_600hz']:.4f} (target ≲ 0.05), robust-stability µ = "
+        f"{dr.robust_stability['mu_peak']:.3f}, robust-performance µ = {dr.mu_peak:.3f}, "
+        f"|S(j2π·20)| = {mr['S_20hz']:.3f}, gm = {mr['gm']:.2f}, pm = {mr['pm']:.1f}°, "
+        f"stable over the slope range: {dr.robust_stability['all_stable']} ({tr:.1f} s)"
+    )
+    t6, d6 = timed(lambda: design_feedback(model, order=6, d_orders=(2,), polish=False))
+    print(
+        f"  order ≤ 6 (reduction only, no polish): K {d6.K.nstates} states µ = {d6.mu_peak:.3f}, "
+        f"|S(j2π·20)| = {d6.margins['S_20hz']:.3f} ({t6:.1f} s)"
+    )
 
     # µ on a frequency grid of a random stable 4 × 4 system (smooth in ω, as in D-K)
     np.random.seed(0)
@@ -62,9 +81,11 @@ def main() -> None:
         it = np.full(len(blocks), 2)
         t_ref, ref = timed(lambda M=M, nb=nb, it=it: [ab13md(Mk, nb, it)[0] for Mk in M])
         err = np.max(np.abs(mu / np.array(ref) - 1))
-        print(f"mu_upper_bound {blocks}: {1e3 * t_ours / len(M):.3f} ms/freq, AB13MD "
-              f"{1e3 * t_ref / len(M):.3f} ms/freq, time ratio ours/AB13MD = "
-              f"{t_ours / t_ref:.2f}, max relative difference {err:.1e}")
+        print(
+            f"mu_upper_bound {blocks}: {1e3 * t_ours / len(M):.3f} ms/freq, AB13MD "
+            f"{1e3 * t_ref / len(M):.3f} ms/freq, time ratio ours/AB13MD = "
+            f"{t_ours / t_ref:.2f}, max relative difference {err:.1e}"
+        )
 
 
 if __name__ == "__main__":
