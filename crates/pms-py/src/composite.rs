@@ -1,5 +1,6 @@
 //! `CompositeController` and `closed_loop`: the paper's composite controller over the core blocks.
-use crate::lti::{extract_lti, finite, signal_view};
+use crate::convert::{finite, signal_view};
+use crate::lti::extract_lti;
 use crate::plant::PyPlant;
 use crate::preisach::PyPreisachInverse;
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};

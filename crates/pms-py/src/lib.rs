@@ -3,6 +3,7 @@
 use pyo3::prelude::*;
 
 mod composite;
+mod convert;
 mod lti;
 mod plant;
 mod preisach;

@@ -1,5 +1,6 @@
 //! `Plant`: the bench simulator u → clamp → Γ (Preisach) → G (SosFilter | StateSpaceFilter) → y.
-use crate::lti::{extract_lti, finite, run, signal_view};
+use crate::convert::{finite, run, signal_view};
+use crate::lti::extract_lti;
 use crate::preisach::PyPreisach;
 use numpy::PyArray1;
 use pms_core::lti::Lti;

@@ -9,6 +9,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::IntoPyDict;
 
+use crate::convert::{run, signal_view};
+
 type ArrayPair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
 fn perr(e: PreisachError) -> PyErr {
@@ -43,29 +45,6 @@ fn as_f64<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'py, PyArr
         .map_err(|e| PyValueError::new_err(format!("{what} must be a float array: {e}")))?;
     arr.cast_into::<PyArrayDyn<f64>>()
         .map_err(|_| PyValueError::new_err(format!("{what} must be a float array")))
-}
-
-/// A validated, finite 1-D float64 copy of `obj`.
-pub(crate) fn finite_1d(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {
-    let arr = as_f64(obj, what)?;
-    if arr.ndim() != 1 {
-        return Err(PyValueError::new_err(format!(
-            "{what} must be a 1-D array, got {} dimensions",
-            arr.ndim()
-        )));
-    }
-    let ro = arr.readonly();
-    let v: Vec<f64> = match ro.as_slice() {
-        Ok(s) => s.to_vec(),
-        Err(_) => ro.as_array().iter().copied().collect(),
-    };
-    if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{what} must be finite: sample {k} is {}",
-            v[k]
-        )));
-    }
-    Ok(v)
 }
 
 fn check_bounds(u_min: f64, u_max: f64) -> PyResult<()> {
@@ -145,14 +124,8 @@ impl PyPreisach {
         py: Python<'py>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = finite_1d(u, "u")?;
-        let inner = &mut self.inner;
-        let y = py.detach(move || {
-            let mut y = vec![0.0; x.len()];
-            inner.block(&x, &mut y);
-            y
-        });
-        Ok(y.into_pyarray(py))
+        let x = signal_view(u, "u")?;
+        Ok(run(py, &mut self.inner, x.as_slice()?))
     }
 
     /// Forget the history: all relays down, output = offset.
@@ -316,7 +289,7 @@ impl PyPreisach {
         if n == 0 {
             return Err(PyValueError::new_err("n must be at least 1"));
         }
-        let x = finite_1d(u, "u")?;
+        let x = signal_view(u, "u")?.as_slice()?.to_vec();
         let mut op = build(&vec![0.0; n * n], n, u_min, u_max, 0.0, interpolation)?;
         let cols = n * (n + 1) / 2;
         let phi = py.detach(move || {
@@ -409,14 +382,8 @@ impl PyPreisachInverse {
         py: Python<'py>,
         y: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let t = finite_1d(y, "y")?;
-        let inner = &mut self.inner;
-        let u = py.detach(move || {
-            let mut u = vec![0.0; t.len()];
-            inner.block(&t, &mut u);
-            u
-        });
-        Ok(u.into_pyarray(py))
+        let t = signal_view(y, "y")?;
+        Ok(run(py, &mut self.inner, t.as_slice()?))
     }
     /// Back to negative saturation (last input u_min).
     fn reset(&mut self) {

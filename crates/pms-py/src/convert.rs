@@ -1,0 +1,94 @@
+//! Array conversion and validation shared by every binding file: inputs are converted and
+//! checked whole before any state is touched, and batch outputs are numpy-allocated.
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use pms_core::Process;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::IntoPyDict;
+
+/// `obj` as a float64 array (shape, contiguous copy) or a ValueError naming `name`.
+pub(crate) fn to_f64(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<usize>, Vec<f64>)> {
+    let np = obj.py().import("numpy")?;
+    // order="C": to_vec() copies memory order, so Fortran-ordered input must be made C-ordered.
+    let kwargs = [("dtype", "float64"), ("order", "C")].into_py_dict(obj.py())?;
+    let arr = np
+        .call_method("asarray", (obj,), Some(&kwargs))
+        .map_err(|e| {
+            PyValueError::new_err(format!("{name}: cannot convert to a float64 array ({e})"))
+        })?;
+    let arr = arr
+        .cast::<PyArrayDyn<f64>>()
+        .map_err(|_| PyValueError::new_err(format!("{name}: not a numeric array")))?;
+    let shape = arr.shape().to_vec();
+    let data = arr
+        .to_vec()
+        .map_err(|e| PyValueError::new_err(format!("{name}: {e}")))?;
+    Ok((shape, data))
+}
+
+/// A finite 1-D float64 signal as a read-only numpy view (no copy when `obj` already is a
+/// C-contiguous float64 array), or a ValueError naming `name`. The batch paths read it with
+/// the GIL released: copying multi-MB inputs into fresh `Vec`s costs page faults (see [`run`]).
+pub(crate) fn signal_view<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+) -> PyResult<PyReadonlyArray1<'py, f64>> {
+    let np = obj.py().import("numpy")?;
+    let kwargs = [("dtype", "float64"), ("order", "C")].into_py_dict(obj.py())?;
+    let arr = np
+        .call_method("asarray", (obj,), Some(&kwargs))
+        .map_err(|e| {
+            PyValueError::new_err(format!("{name}: cannot convert to a float64 array ({e})"))
+        })?;
+    let arr = arr
+        .cast_into::<PyArrayDyn<f64>>()
+        .map_err(|_| PyValueError::new_err(format!("{name}: not a numeric array")))?;
+    if arr.ndim() != 1 {
+        return Err(PyValueError::new_err(format!(
+            "{name} must be 1-D, got shape {:?}",
+            arr.shape()
+        )));
+    }
+    let view = arr
+        .cast_into::<PyArray1<f64>>()
+        .map_err(|_| PyValueError::new_err(format!("{name} must be 1-D")))?
+        .readonly();
+    let data = view.as_slice().expect("C-contiguous by construction");
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name} must be finite (entry {i} is {})",
+            data[i]
+        )));
+    }
+    Ok(view)
+}
+
+/// A finite float scalar, or a ValueError naming `name`.
+pub(crate) fn finite(v: f64, name: &str) -> PyResult<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name} must be finite, got {v}"
+        )))
+    }
+}
+
+/// Step `f` over `x` with the GIL released, into a new numpy array; `x` has been validated.
+///
+/// The output is allocated by numpy, not as a Rust `Vec`: a fresh multi-MB `Vec` is handed to
+/// the OS page by page (measured ~1 page fault per 4 KB, ~7 ns per sample on a VM), numpy's
+/// allocator reuses its memory.
+pub(crate) fn run<'py, P: Process<f64> + Send>(
+    py: Python<'py>,
+    f: &mut P,
+    x: &[f64],
+) -> Bound<'py, PyArray1<f64>> {
+    let out = PyArray1::<f64>::zeros(py, x.len(), false);
+    {
+        let mut rw = out.readwrite();
+        let y = rw.as_slice_mut().expect("a new array is contiguous");
+        py.detach(|| f.block(x, y));
+    }
+    out
+}
