@@ -13,6 +13,7 @@ from pms.hysteresis import Preisach, PreisachInverse
 from pms.identify import identify_model
 from pms.io import load, save
 from pms.plant import PMSModel
+from pms.sweep import sweep  # the function shadows the submodule name: pms.sweep(fn, params)
 from pms.synthesis import design_feedback, to_discrete
 
 __version__ = _core.__version__
@@ -39,6 +40,7 @@ __all__ = [
     "reproduce",
     "save",
     "simulate_closed_loop",
+    "sweep",
     "synthesis",
     "to_discrete",
 ]

@@ -1,64 +1,14 @@
 //! `SosFilter` and `StateSpaceFilter`: validated wrappers over `pms_core::lti`.
 //!
-//! Also the array helpers the other binding files of this family use (plant, composite):
-//! everything is converted and checked before any state is touched.
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pms_core::lti::{
     Lookahead, Lti, LtiError, Sos, StateSpace, MAX_ORDER, MAX_SECTIONS, POLE_TOLERANCE,
 };
-use pms_core::Process;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::IntoPyDict;
 
-/// `obj` as a float64 array (shape, contiguous copy) or a ValueError naming `name`.
-pub(crate) fn to_f64(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<usize>, Vec<f64>)> {
-    let np = obj.py().import("numpy")?;
-    // order="C": to_vec() copies memory order, so Fortran-ordered input must be made C-ordered.
-    let kwargs = [("dtype", "float64"), ("order", "C")].into_py_dict(obj.py())?;
-    let arr = np
-        .call_method("asarray", (obj,), Some(&kwargs))
-        .map_err(|e| {
-            PyValueError::new_err(format!("{name}: cannot convert to a float64 array ({e})"))
-        })?;
-    let arr = arr
-        .cast::<PyArrayDyn<f64>>()
-        .map_err(|_| PyValueError::new_err(format!("{name}: not a numeric array")))?;
-    let shape = arr.shape().to_vec();
-    let data = arr
-        .to_vec()
-        .map_err(|e| PyValueError::new_err(format!("{name}: {e}")))?;
-    Ok((shape, data))
-}
-
-/// A finite 1-D float64 signal, or a ValueError naming `name`.
-pub(crate) fn signal(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
-    let (shape, data) = to_f64(obj, name)?;
-    if shape.len() != 1 {
-        return Err(PyValueError::new_err(format!(
-            "{name} must be 1-D, got shape {shape:?}"
-        )));
-    }
-    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{name} must be finite (entry {i} is {})",
-            data[i]
-        )));
-    }
-    Ok(data)
-}
-
-/// A finite float scalar, or a ValueError naming `name`.
-pub(crate) fn finite(v: f64, name: &str) -> PyResult<f64> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(PyValueError::new_err(format!(
-            "{name} must be finite, got {v}"
-        )))
-    }
-}
+use crate::convert::{run, signal_view, to_f64};
 
 fn lti_err(e: LtiError) -> PyErr {
     let msg = match e {
@@ -71,15 +21,6 @@ fn lti_err(e: LtiError) -> PyErr {
         other => other.to_string(),
     };
     PyValueError::new_err(msg)
-}
-
-/// Step `f` over `x` with the GIL released; `x` has already been validated.
-pub(crate) fn run<P: Process<f64> + Send>(py: Python<'_>, f: &mut P, x: &[f64]) -> Vec<f64> {
-    py.detach(|| {
-        let mut y = vec![0.0; x.len()];
-        f.block(x, &mut y);
-        y
-    })
 }
 
 /// Biquad cascade (scipy's (n, 6) SOS layout), stepped like `scipy.signal.sosfilt`.
@@ -140,8 +81,8 @@ impl PySosFilter {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = signal(x, "x")?;
-        Ok(PyArray1::from_vec(py, run(py, &mut self.inner, &x)))
+        let x = signal_view(x, "x")?;
+        Ok(run(py, &mut self.inner, x.as_slice().expect("contiguous")))
     }
 
     /// Back to rest (zero state).
@@ -284,8 +225,8 @@ impl PyStateSpaceFilter {
         py: Python<'py>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let u = signal(u, "u")?;
-        Ok(PyArray1::from_vec(py, run(py, &mut self.inner, &u)))
+        let u = signal_view(u, "u")?;
+        Ok(run(py, &mut self.inner, u.as_slice().expect("contiguous")))
     }
 
     /// Back to x = 0.

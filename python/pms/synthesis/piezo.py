@@ -23,6 +23,7 @@ import numpy as np
 
 from .dk import check_omega, closed_loop_mu, dk_iteration, freqresp
 from .hinf import as_statespace, hinf, lft_lower
+from .polish import polish_controller
 from .reduce import reduce
 
 __all__ = [
@@ -88,8 +89,9 @@ def hysteresis_gain(
     least ``min_excursion``·(u_max − u_min) apart gives a slope. Excursions must be bounded
     below: right after a reversal a Preisach operator with a bounded density has zero slope, so
     the incremental gain of an arbitrarily small excursion is 0 and no gain sector with k_min > 0
-    would cover it; the default (10 % of the range, 14 V for the paper's amplifier) is the
-    smallest excursion for which the uncertainty model is required to hold.
+    would cover it; ``min_excursion`` is the smallest excursion for which the uncertainty model
+    is required to hold (this function's default, 10 %, is 14 V on the paper's amplifier;
+    :func:`design_feedback` uses 25 %, the paper's 20 µm peak-to-peak sine, and says why).
 
     ``H`` is not modified (a copy is stepped).
     """
@@ -292,14 +294,16 @@ def design_feedback(
     wr: float = 0.1,
     wn: float = 1e-4,
     reference_hz: float | None = None,
-    reference_gain: float = 5.0,
-    reference_zeta: float = 0.05,
+    reference_gain: float = 25.0,
+    reference_zeta: float = 0.002,
     min_excursion: float = 0.25,
     simplify: bool = True,
     omega=None,
     max_iter: int = 8,
     d_orders=(2, 0),
     fast_hz: float = 1e4,
+    polish: bool | None = None,
+    omega_check=None,
     progress: bool = False,
 ) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
@@ -318,8 +322,21 @@ def design_feedback(
       both derived by :func:`hysteresis_gain` from ``model.hysteresis`` over
       [model.u_min, model.u_max] for excursions ≥ ``min_excursion`` of the range. w_u is a
       constant: Γ is rate independent, so its gain uncertainty does not depend on frequency.
+      Why 0.25: the sector must cover the signals the loop is used with, and the paper's
+      smallest is its 20 µm peak-to-peak sine; at the major loop's chord slope (80 µm / 140 V)
+      that is 35 V, 25 % of the paper amplifier's 140 V span (the 40 µm square steps are 50 %).
+      On the paper model this gives k ∈ [0.362, 0.659] µm/V, k_h = 0.511, w_u = 0.290; at
+      10 % (8 µm) w_u would be 0.59, at 50 % 0.13. Below some excursion no sector with
+      k_min > 0 exists (see :func:`hysteresis_gain`), so the threshold is part of the spec:
+      lower it for smaller reference excursions and expect a more conservative controller.
     * ``reference_hz``: reference-aware design, w1 + reference_weight(reference_hz,
-      reference_gain, reference_zeta) asks |S(j2π·reference_hz)| ≤ 1/reference_gain.
+      reference_gain, reference_zeta) asks |S(j2π·reference_hz)| ≤ 1/reference_gain (default
+      25: ≤ 0.04). The term is narrow (ζ = 0.002, a ±0.2 % band): an internal model of a known
+      sine, not a wide-band demand that would fight the 792 Hz resonance next to it. Robust
+      performance against this weight is not reachable with ≤ 4 states (µ ≈ 1.4 on the paper
+      model); what is kept is robust stability (``robust_stability["mu_peak"]`` < 1) and the
+      loop's stability over the slope range. Discretise such a K with ``prewarp_hz`` =
+      reference_hz (Tustin moves 600 Hz by 2 Hz at 20 kHz otherwise, more than the band).
 
     The design uses ``model.G_ev()`` (no creep; the creep is a slow ≈10 % gain change with unity
     high-frequency gain that the integral action removes) when ``simplify`` and the model has
@@ -328,13 +345,24 @@ def design_feedback(
     ``d_orders``; ``"mixsyn"`` one H∞ synthesis on the same plant (all channels lumped in one
     full block). Each K_full is reduced to ≤ ``order`` states (modes above ``fast_hz``
     residualised first, then balanced truncation keeping DC, and a |T|-weighted refit), and the
-    reduced controller with the smallest robust-performance µ is returned with its K_full.
+    reduced controller with the smallest robust-performance µ is kept with its K_full. With
+    ``polish`` (default: for ``method="dk"`` only, so that "mixsyn" stays plain H∞) its poles, zeros and gain are then tuned (order kept) to lower µ on the dense
+    grid ``omega_check`` (:func:`~pms.synthesis.polish.polish_controller`), accepting only
+    steps that keep the loop stable for every slope in [0.01 k_min, k_max] with the full G and
+    the robust-stability µ below max(0.8, that of the reduction).
+
+    Grids: ``omega`` (rad/s, default 160 points, 0.01 Hz – 10 kHz) is the D-K grid; every µ
+    reported (``mu_peak``, ``mu_peak_full``, ``mu``, the robust-stability µ) is computed on
+    ``omega_check`` (default 2000 log-spaced points, 0.01 Hz – 100 kHz, plus a ±2 % band of 81
+    points around ``reference_hz``), which is also returned as ``omega``.
 
     Returns a :class:`FeedbackDesign` with ``K`` (reduced; u = K·(r − y), V per µm), ``K_full``,
     ``k_h``, ``w_u``, ``hysteresis`` (the whole sector), ``mu_peak`` (robust-performance µ of the
-    reduced K on ``omega``), ``mu_peak_full``, ``gamma``, ``history``, ``margins`` (of k_h·G·K:
-    stable, gm, pm, crossover_hz, S_20hz, S_600hz), ``weights``, ``robust_stability``
-    (closed-loop stability of k·G·K for k over [k_min, k_max] and down to 1 % of k_min).
+    reduced K on ``omega_check``), ``mu_peak_full``, ``gamma``, ``history``, ``margins`` (of
+    k_h·G·K: stable, gm, pm, crossover_hz, S_20hz, S_600hz), ``weights``, ``robust_stability``
+    (closed-loop stability of k·G·K for k over [k_min, k_max] and down to 1 % of k_min, and
+    ``mu_peak``: the robust-stability µ, max over ω of |w_u k_h K G/(1 + k_h K G)| on the design
+    plant, < 1 ⇔ stable for every complex gain k_h(1 + w_u Δ), |Δ| ≤ 1).
     """
     if method not in ("dk", "mixsyn"):
         raise ValueError(f"method must be 'dk' or 'mixsyn', got {method!r}")
@@ -361,6 +389,13 @@ def design_feedback(
         if reference_hz is not None:
             omega = np.sort(np.append(omega, 2 * np.pi * reference_hz * np.linspace(0.9, 1.1, 21)))
     omega = check_omega(omega)
+    if omega_check is None:
+        omega_check = np.logspace(np.log10(2 * np.pi * 0.01), np.log10(2 * np.pi * 1e5), 2000)
+        if reference_hz is not None:
+            omega_check = np.sort(
+                np.append(omega_check, 2 * np.pi * reference_hz * np.linspace(0.98, 1.02, 81))
+            )
+    omega_check = check_omega(omega_check)
     designs = []  # (K_full, gamma, history, µ of K_full)
     if method == "dk":
         for d_order in d_orders:
@@ -402,9 +437,36 @@ def design_feedback(
         if best is None or mu.max() < best[1].max():
             best = (K, mu, K_full, gamma, history, mu_full)
     K, mu, K_full, gamma, history, mu_full = best
-    margins = loop_margins(G_full, K, hg.k_h)
     gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
-    rs = [loop_margins(G_full, K, k)["stable"] for k in gains]
+
+    def rs_mu(Kc):
+        return float(np.abs(freqresp(lft_lower(P, Kc, 1, 1), omega_check)[:, 0, 0]).max())
+
+    # robust performance µ ≥ robust stability µ, but when it is above 1 anyway (the
+    # reference-aware weight) lowering it can spend the stability margin: a polish step must
+    # keep the robust-stability µ below max(0.8, the reduction's)
+    rs_cap = max(0.8, rs_mu(K)) if np.isfinite(mu.max()) else np.inf
+
+    def acceptable(Kc):
+        return rs_mu(Kc) <= rs_cap and all(_feedback_stable(G_full, Kc, k) for k in gains)
+
+    if polish is None:
+        polish = method == "dk"
+    if polish and np.isfinite(mu.max()):
+        try:
+            K, mu = polish_controller(P, K, PIEZO_BLOCKS, omega_check, extra_stable=acceptable)
+        except ValueError:  # a structure the polish does not handle: keep the reduction
+            mu = closed_loop_mu(P, K, PIEZO_BLOCKS, omega_check)[0]
+    elif np.isfinite(mu.max()):
+        mu = closed_loop_mu(P, K, PIEZO_BLOCKS, omega_check)[0]
+    else:
+        mu = np.full(len(omega_check), np.inf)
+    mu_full = float(
+        closed_loop_mu(P, K_full, PIEZO_BLOCKS, omega_check, check_stability=False)[0].max()
+    )
+    margins = loop_margins(G_full, K, hg.k_h)
+    rs = [_feedback_stable(G_full, K, k) for k in gains]
+    M = freqresp(lft_lower(P, K, 1, 1), omega_check)
     return FeedbackDesign(
         K=K,
         K_full=K_full,
@@ -412,17 +474,28 @@ def design_feedback(
         w_u=hg.w_u,
         hysteresis=hg,
         mu_peak=float(mu.max()),
-        mu_peak_full=float(mu_full),
+        mu_peak_full=mu_full,
         gamma=float(gamma),
         history=history,
         margins=margins,
         weights={"w1": w1_design, "w2": w2, "wr": wr, "wn": wn, "w_u": hg.w_u, "k_h": hg.k_h},
         method=method,
         P=P,
-        omega=omega,
+        omega=omega_check,
         mu=mu,
-        robust_stability={"gains": gains, "stable": rs, "all_stable": bool(all(rs))},
+        robust_stability={
+            "gains": gains,
+            "stable": rs,
+            "all_stable": bool(all(rs)),
+            "mu_peak": float(np.abs(M[:, 0, 0]).max()),
+        },
     )
+
+
+def _feedback_stable(G, K, k: float) -> bool:
+    """Closed-loop stability of u = K (r − y), y = k G u."""
+    cl = control.feedback(k * control.ss(G) * control.ss(K), 1)
+    return not cl.nstates or bool(np.max(np.linalg.eigvals(np.asarray(cl.A)).real) < 0)
 
 
 def _stable_loop(P, K) -> bool:

@@ -261,10 +261,53 @@ impl<T: Float> Sos<T> {
     }
 }
 
+impl<T: Float> Sos<T> {
+    /// `block` for exactly `N` sections: with the count known at compile time the section loop
+    /// unrolls and the registers stay in CPU registers across samples instead of round-tripping
+    /// through memory every sample (the same operations in the same order: bit-identical).
+    #[inline(always)]
+    fn block_n<const N: usize>(&mut self, x: &[T], y: &mut [T]) {
+        let sec: [Biquad<T>; N] = core::array::from_fn(|k| self.coeffs.sections[k]);
+        let mut st: [[T; 2]; N] = core::array::from_fn(|k| self.state.s[k]);
+        for (xi, yi) in x.iter().zip(y.iter_mut()) {
+            let mut v = *xi;
+            for (b, s) in sec.iter().zip(st.iter_mut()) {
+                let (out, next) = b.step(*s, v);
+                *s = next;
+                v = out;
+            }
+            *yi = v;
+        }
+        self.state.s[..N].copy_from_slice(&st);
+    }
+}
+
 impl<T: Float> Process<T> for Sos<T> {
     #[inline]
     fn process(&mut self, x: T) -> T {
         crate::process::SplitProcess::process(&self.coeffs, &mut self.state, x)
+    }
+
+    fn block(&mut self, x: &[T], y: &mut [T]) {
+        match self.coeffs.n {
+            1 => self.block_n::<1>(x, y),
+            2 => self.block_n::<2>(x, y),
+            3 => self.block_n::<3>(x, y),
+            4 => self.block_n::<4>(x, y),
+            5 => self.block_n::<5>(x, y),
+            6 => self.block_n::<6>(x, y),
+            7 => self.block_n::<7>(x, y),
+            8 => self.block_n::<8>(x, y),
+            9 => self.block_n::<9>(x, y),
+            10 => self.block_n::<10>(x, y),
+            11 => self.block_n::<11>(x, y),
+            12 => self.block_n::<12>(x, y),
+            _ => {
+                for (xi, yi) in x.iter().zip(y.iter_mut()) {
+                    *yi = self.process(*xi);
+                }
+            }
+        }
     }
 }
 
@@ -376,6 +419,33 @@ mod tests {
             SosCoeffs::<f32>::new_in(&[[1.0, 0.0, 0.0, 1.0, 0.0, 1e39]]),
             Err(LtiError::NonFinite)
         );
+    }
+
+    #[test]
+    fn block_equals_process_for_every_section_count() {
+        let x: [f64; 64] = core::array::from_fn(|k| libm::sin(0.37 * k as f64) + 0.1);
+        for n in 1..=MAX_SECTIONS {
+            let rows: [[f64; 6]; MAX_SECTIONS] = core::array::from_fn(|k| {
+                [
+                    0.2 + 0.01 * k as f64,
+                    0.1,
+                    -0.05,
+                    1.0,
+                    -0.9 + 0.02 * k as f64,
+                    0.3,
+                ]
+            });
+            let mut a = Sos::new(&rows[..n]).unwrap();
+            let mut b = a;
+            let mut ya = [0.0; 64];
+            // in two blocks, so the state carries over between calls
+            a.block(&x[..20], &mut ya[..20]);
+            a.block(&x[20..], &mut ya[20..]);
+            for (xi, yi) in x.iter().zip(ya.iter()) {
+                assert_eq!(b.process(*xi), *yi, "n = {n}");
+            }
+            assert_eq!(a, b, "n = {n}");
+        }
     }
 
     #[test]
