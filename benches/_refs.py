@@ -66,8 +66,11 @@ def series(*blocks):
 
 def plant_continuous():
     """G = G_c·G_e·G_v of the paper (µm per µm of Γ's output), order 10."""
-    blocks = [_first_order_lag(1.0 / TAU), _second_order(AMP_W2, AMP_2ZW),
-              _second_order(MECH_W2, MECH_2ZW)]
+    blocks = [
+        _first_order_lag(1.0 / TAU),
+        _second_order(AMP_W2, AMP_2ZW),
+        _second_order(MECH_W2, MECH_2ZW),
+    ]
     blocks += [_lead_lag(z, p) for z, p in zip(CREEP_Z, CREEP_P)]
     return series(*blocks)
 
@@ -86,8 +89,9 @@ def loop_fixture(n: int = 50, interpolation: str = "step", fs: float = FS) -> di
     """Coefficients (numpy arrays) of one composite loop; see the module docstring."""
     from pms import Preisach
 
-    gamma = Preisach.gaussian(n, U_MIN, U_MAX, output_span=80.0, width=18.5,
-                              interpolation=interpolation)
+    gamma = Preisach.gaussian(
+        n, U_MIN, U_MAX, output_span=80.0, width=18.5, interpolation=interpolation
+    )
     ad, bd, cd, dd, _ = signal.cont2discrete(plant_continuous(), 1.0 / fs, method="zoh")
     # F: 5th-order Butterworth at FC_HZ (relative degree 5 = G's), Tustin.
     fz, fp, fk = signal.butter(5, 2 * np.pi * FC_HZ, analog=True, output="zpk")
@@ -123,11 +127,13 @@ def rust_loop(fx: dict, *, weight_scale: float = 1.0, gain_scale: float = 1.0):
 
     interp = fx["interpolation"]
     model = pms.Preisach(fx["weights"], fx["u_min"], fx["u_max"], interpolation=interp)
-    bench = pms.Preisach(fx["weights"] * weight_scale, fx["u_min"], fx["u_max"],
-                         interpolation=interp)
+    bench = pms.Preisach(
+        fx["weights"] * weight_scale, fx["u_min"], fx["u_max"], interpolation=interp
+    )
     a, b, c, d = fx["plant"]
-    plant = pms.Plant(bench, pms.StateSpaceFilter(a, b, c * gain_scale, d), fx["u_min"],
-                      fx["u_max"])
+    plant = pms.Plant(
+        bench, pms.StateSpaceFilter(a, b, c * gain_scale, d), fx["u_min"], fx["u_max"]
+    )
     ka, kb, kc, kd = fx["feedback"]
     ctl = pms.CompositeController(
         prefilter=pms.SosFilter(fx["prefilter"]),
@@ -149,7 +155,12 @@ def square_reference(m: int, fs: float = FS, f_hz: float = 20.0) -> np.ndarray:
 def write_fixture(fx: dict, path: str) -> None:
     """The fixture as ``name v1 v2 ...`` lines for crates/pms-core/examples/latency.rs."""
     rows = {
-        "grid": [fx["n"], fx["u_min"], fx["u_max"], 1.0 if fx["interpolation"] == "linear" else 0.0],
+        "grid": [
+            fx["n"],
+            fx["u_min"],
+            fx["u_max"],
+            1.0 if fx["interpolation"] == "linear" else 0.0,
+        ],
         "weights": np.ravel(fx["weights"]),
         "prefilter": np.ravel(fx["prefilter"]),
         "inverse_filter": np.ravel(fx["inverse_filter"]),
@@ -167,8 +178,10 @@ class PySos:
     """Biquad cascade in transposed direct form II (as sos.rs and scipy's sosfilt)."""
 
     def __init__(self, sos):
-        self.sec = [(r[0] / r[3], r[1] / r[3], r[2] / r[3], r[4] / r[3], r[5] / r[3])
-                    for r in np.asarray(sos, dtype=float).tolist()]
+        self.sec = [
+            (r[0] / r[3], r[1] / r[3], r[2] / r[3], r[4] / r[3], r[5] / r[3])
+            for r in np.asarray(sos, dtype=float).tolist()
+        ]
         self.s = [[0.0, 0.0] for _ in self.sec]
 
     def process(self, x: float) -> float:
@@ -195,8 +208,9 @@ class PySS:
 
     def advance(self, u: float) -> None:
         x = self.x
-        self.x = [sum(aij * xj for aij, xj in zip(row, x)) + bi * u
-                  for row, bi in zip(self.a, self.b)]
+        self.x = [
+            sum(aij * xj for aij, xj in zip(row, x)) + bi * u for row, bi in zip(self.a, self.b)
+        ]
 
 
 class PyLoop:

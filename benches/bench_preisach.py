@@ -33,8 +33,11 @@ def drive(m: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     walk = np.cumsum(rng.normal(0.0, 0.05, m))
     walk -= np.linspace(walk[0], walk[-1], m)
-    u = 50 + 45 * np.sin(2 * np.pi * 3 * t) + 15 * np.sin(2 * np.pi * 47 * t) + 5 * np.sin(
-        2 * np.pi * 613 * t
+    u = (
+        50
+        + 45 * np.sin(2 * np.pi * 3 * t)
+        + 15 * np.sin(2 * np.pi * 47 * t)
+        + 5 * np.sin(2 * np.pi * 613 * t)
     )
     return np.clip(u + walk, U_MIN, U_MAX)
 
@@ -212,8 +215,7 @@ def main():
     for n in (50, 100, 200, 1000):
         res = {}
         for mode in ("linear", "step"):
-            H = Preisach.gaussian(n, U_MIN, U_MAX, output_span=80.0, width=15.0,
-                                  interpolation=mode)
+            H = Preisach.gaussian(n, U_MIN, U_MAX, output_span=80.0, width=15.0, interpolation=mode)
             y = H.copy().apply(u)
             fwd = timed(lambda H=H: (H.reset(), H.apply(u)), m, args.repeats)
             Hi = H.inverse()

@@ -82,7 +82,7 @@ class Stats:
 def _num(x: float, digits: int = 3) -> str:
     if x == 0 or not np.isfinite(x):
         return f"{x:g}"
-    if abs(x) >= 10 ** digits:
+    if abs(x) >= 10**digits:
         return f"{x:,.0f}"
     return f"{x:.{max(0, digits - 1 - int(np.floor(np.log10(abs(x)))))}f}"
 
@@ -129,8 +129,11 @@ def add(section, name, unit, stats, refs=(), target="", ok=None, note="", lower_
 
 def _format(row: Row) -> str:
     value = row.stats.text() if row.stats else "-"
-    refs = "; ".join(f"{r.name} {_num(r.stats.med)} ({_num(r.ratio)}x"
-                     + (f", cpu {_num(r.cpu_ratio)}x)" if r.cpu_ratio else ")") for r in row.refs)
+    refs = "; ".join(
+        f"{r.name} {_num(r.stats.med)} ({_num(r.ratio)}x"
+        + (f", cpu {_num(r.cpu_ratio)}x)" if r.cpu_ratio else ")")
+        for r in row.refs
+    )
     verdict = {True: "MET", False: "MISSED", None: ""}[row.ok]
     tgt = f"target {row.target} {verdict}".strip() if row.target else ""
     parts = [f"  {row.name:<30} {value:>30} {row.unit:<10}"]
@@ -201,8 +204,9 @@ def bench_preisach(q: bool) -> None:
     for n in (50, 100, 200, 1000):
         ops, outs = {}, {}
         for mode in ("step", "linear"):
-            H = pms.Preisach.gaussian(n, U_MIN, U_MAX, output_span=80.0, width=15.0,
-                                      interpolation=mode)
+            H = pms.Preisach.gaussian(
+                n, U_MIN, U_MAX, output_span=80.0, width=15.0, interpolation=mode
+            )
             outs[mode] = H.copy().apply(u)
             ops[mode] = (H, H.inverse())
         w = ops["step"][0].weights
@@ -212,30 +216,40 @@ def bench_preisach(q: bool) -> None:
         m_ginv = max(8, m_grid // 40)
         m_py = 5_000 if q else 20_000
         # Each reference must compute what Rust computed (checked here), then it is timed.
-        np.testing.assert_allclose(NumpyRelayGrid(w).apply(u[:m_grid]), y_step[:m_grid],
-                                   atol=1e-9)
+        np.testing.assert_allclose(NumpyRelayGrid(w).apply(u[:m_grid]), y_step[:m_grid], atol=1e-9)
         np.testing.assert_allclose(PyStaircase(w).apply(u[:m_py]), y_step[:m_py], atol=1e-9)
         hs = pms.Preisach(w, U_MIN, U_MAX, interpolation="step").inverse()
-        np.testing.assert_allclose(PyStaircase(w).inverse(y_step[:m_py]),
-                                   hs.apply(y_step[:m_py]), atol=1e-9)
+        np.testing.assert_allclose(
+            PyStaircase(w).inverse(y_step[:m_py]), hs.apply(y_step[:m_py]), atol=1e-9
+        )
         box = {}
 
         def ref(method, x, cls, box=box, w=w):
-            return Case(lambda: getattr(box["ref"], method)(x), len(x),
-                        lambda: box.__setitem__("ref", cls(w)))
+            return Case(
+                lambda: getattr(box["ref"], method)(x),
+                len(x),
+                lambda: box.__setitem__("ref", cls(w)),
+            )
 
         cases = []
         for mode in ("step", "linear"):
             H, Hi = ops[mode]
             y = outs[mode]
-            cases += [Case(lambda H=H: H.apply(u), m, H.reset),
-                      Case(lambda Hi=Hi, y=y: Hi.apply(y), m, Hi.reset)]
-        cases += [ref("apply", u[:m_grid], NumpyRelayGrid), ref("apply", u[:m_py], PyStaircase),
-                  ref("inverse", y_step[:m_ginv], NumpyRelayGrid),
-                  ref("inverse", y_step[:m_py], PyStaircase)]
+            cases += [
+                Case(lambda H=H: H.apply(u), m, H.reset),
+                Case(lambda Hi=Hi, y=y: Hi.apply(y), m, Hi.reset),
+            ]
+        cases += [
+            ref("apply", u[:m_grid], NumpyRelayGrid),
+            ref("apply", u[:m_py], PyStaircase),
+            ref("inverse", y_step[:m_ginv], NumpyRelayGrid),
+            ref("inverse", y_step[:m_py], PyStaircase),
+        ]
         s_fwd, s_inv, l_fwd, l_inv, g_fwd, p_fwd, g_inv, p_inv = interleaved(cases, reps)
-        for idx, s, lin, refs in ((0, s_fwd, l_fwd, (g_fwd, p_fwd)),
-                                  (1, s_inv, l_inv, (g_inv, p_inv))):
+        for idx, s, lin, refs in (
+            (0, s_fwd, l_fwd, (g_fwd, p_fwd)),
+            (1, s_inv, l_inv, (g_inv, p_inv)),
+        ):
             (fwd_all if idx == 0 else inv_all).extend([s, lin])
             limit = 30.0 if idx == 0 else 200.0
             tgt = f"<= {limit:.0f} ns"
@@ -244,15 +258,31 @@ def bench_preisach(q: bool) -> None:
                 tgt += ", >= 300x grid"
                 ok_n = ok_n and best(refs[0]) / best(s) >= 300
             op = "Γ⁻¹" if idx else "Γ"
-            add("preisach", f"{op} N={n} step", "ns/step", s,
-                [("numpy grid", refs[0]), ("py staircase", refs[1])], tgt, ok_n)
-            add("preisach", f"{op} N={n} linear", "ns/step", lin, target=tgt.split(",")[0],
-                ok=best(lin) <= limit)
+            add(
+                "preisach",
+                f"{op} N={n} step",
+                "ns/step",
+                s,
+                [("numpy grid", refs[0]), ("py staircase", refs[1])],
+                tgt,
+                ok_n,
+            )
+            add(
+                "preisach",
+                f"{op} N={n} linear",
+                "ns/step",
+                lin,
+                target=tgt.split(",")[0],
+                ok=best(lin) <= limit,
+            )
     for label, st in (("forward", fwd_all), ("inverse", inv_all)):
         meds = [x.med for x in st]
         cpus = [x.cpu for x in st]
-        print(f"  flatness in N ({label}): max/min of the medians {max(meds) / min(meds):.2f} "
-              f"(CPU time {max(cpus) / min(cpus):.2f})", flush=True)
+        print(
+            f"  flatness in N ({label}): max/min of the medians {max(meds) / min(meds):.2f} "
+            f"(CPU time {max(cpus) / min(cpus):.2f})",
+            flush=True,
+        )
 
 
 def bench_lti(q: bool, fx: dict) -> None:
@@ -260,34 +290,59 @@ def bench_lti(q: bool, fx: dict) -> None:
     m = 200_000 if q else 1_000_000
     reps = 5 if q else 9
     x = np.random.default_rng(1).standard_normal(m)
-    filters = [(f"SosFilter {k} section{'s' * (k > 1)}", signal.butter(2 * k, 0.1, output="sos"))
-               for k in (1, 3, 5, 10)]
-    filters += [(f"SosFilter F ({len(fx['prefilter'])} sec, fixture)", fx["prefilter"]),
-                (f"SosFilter Ĝ⁻¹F ({len(fx['inverse_filter'])} sec, fixture)",
-                 fx["inverse_filter"])]
+    filters = [
+        (f"SosFilter {k} section{'s' * (k > 1)}", signal.butter(2 * k, 0.1, output="sos"))
+        for k in (1, 3, 5, 10)
+    ]
+    filters += [
+        (f"SosFilter F ({len(fx['prefilter'])} sec, fixture)", fx["prefilter"]),
+        (f"SosFilter Ĝ⁻¹F ({len(fx['inverse_filter'])} sec, fixture)", fx["inverse_filter"]),
+    ]
     for label, sos in filters:
         f = pms.SosFilter(sos)
-        np.testing.assert_allclose(f.copy().apply(x[:10_000]), signal.sosfilt(sos, x[:10_000]),
-                                   rtol=1e-9, atol=1e-12)
-        rust, ref = interleaved([Case(lambda f=f: f.apply(x), m, f.reset),
-                                 Case(lambda sos=sos: signal.sosfilt(sos, x), m)], reps)
-        add("lti", label, "ns/sample", rust, [("scipy sosfilt", ref)], ">= 1.0x sosfilt",
-            best(rust) <= best(ref))
+        np.testing.assert_allclose(
+            f.copy().apply(x[:10_000]), signal.sosfilt(sos, x[:10_000]), rtol=1e-9, atol=1e-12
+        )
+        rust, ref = interleaved(
+            [
+                Case(lambda f=f: f.apply(x), m, f.reset),
+                Case(lambda sos=sos: signal.sosfilt(sos, x), m),
+            ],
+            reps,
+        )
+        add(
+            "lti",
+            label,
+            "ns/sample",
+            rust,
+            [("scipy sosfilt", ref)],
+            ">= 1.0x sosfilt",
+            best(rust) <= best(ref),
+        )
     a, b, c, d = fx["plant"]
     ss = pms.StateSpaceFilter(a, b, c, d)
     m_ref = 20_000 if q else 100_000
     _, y_ref, _ = signal.dlsim((a, b, c, d, 1.0 / FS), x[:m_ref])
-    np.testing.assert_allclose(ss.copy().apply(x[:m_ref]), y_ref[:, 0], rtol=1e-9,
-                               atol=1e-9 * np.abs(y_ref).max())
+    np.testing.assert_allclose(
+        ss.copy().apply(x[:m_ref]), y_ref[:, 0], rtol=1e-9, atol=1e-9 * np.abs(y_ref).max()
+    )
     num, den = signal.ss2tf(a, b, c, d)
-    rust, dl, lf = interleaved([
-        Case(lambda: ss.apply(x), m, ss.reset),
-        Case(lambda: signal.dlsim((a, b, c, d, 1.0 / FS), x[:m_ref]), m_ref),
-        Case(lambda: signal.lfilter(num[0], den, x), m),
-    ], max(3, reps // 2))
-    add("lti", f"StateSpaceFilter order {a.shape[0]} (G)", "ns/sample", rust,
+    rust, dl, lf = interleaved(
+        [
+            Case(lambda: ss.apply(x), m, ss.reset),
+            Case(lambda: signal.dlsim((a, b, c, d, 1.0 / FS), x[:m_ref]), m_ref),
+            Case(lambda: signal.lfilter(num[0], den, x), m),
+        ],
+        max(3, reps // 2),
+    )
+    add(
+        "lti",
+        f"StateSpaceFilter order {a.shape[0]} (G)",
+        "ns/sample",
+        rust,
         [("scipy dlsim", dl), ("lfilter on tf(G)", lf)],
-        note="lfilter: G as one order-10 polynomial, a C loop, for scale")
+        note="lfilter: G as one order-10 polynomial, a C loop, for scale",
+    )
 
 
 def bench_loop(q: bool, fx_step: dict, fx_lin: dict) -> None:
@@ -307,28 +362,53 @@ def bench_loop(q: bool, fx_step: dict, fx_lin: dict) -> None:
     cases = []
     for label, fx in (("step", fx_step), ("linear", fx_lin)):
         p0, c0 = rust_loop(fx)
-        cases.append(Case(lambda label=label: pms.closed_loop(*box[label], r, noise, preview=3),
-                          m, lambda p0=p0, c0=c0, label=label: box.__setitem__(
-                              label, (p0.copy(), c0.copy()))))
-    cases.append(Case(lambda: box["py"].run(r[:m_py], noise[:m_py], preview=3), m_py,
-                      lambda: box.__setitem__("py", PyLoop(fx_step))))
+        cases.append(
+            Case(
+                lambda label=label: pms.closed_loop(*box[label], r, noise, preview=3),
+                m,
+                lambda p0=p0, c0=c0, label=label: box.__setitem__(label, (p0.copy(), c0.copy())),
+            )
+        )
+    cases.append(
+        Case(
+            lambda: box["py"].run(r[:m_py], noise[:m_py], preview=3),
+            m_py,
+            lambda: box.__setitem__("py", PyLoop(fx_step)),
+        )
+    )
     step_ns, lin_ns, py_ns = interleaved(cases, reps)
     py_tp = throughput(py_ns)
     for label, ns in (("step", step_ns), ("linear", lin_ns)):
         tp = throughput(ns)
-        add("loop", f"closed loop, Γ {label}", "steps/s", tp,
+        add(
+            "loop",
+            f"closed loop, Γ {label}",
+            "steps/s",
+            tp,
             [("pure-Python loop", py_tp)] if label == "step" else [],
-            ">= 2e6 steps/s", best(tp) >= 2e6, lower_is_better=False,
-            note=f"max |Δ| vs Python {dev:.1e}" if label == "step" else "the default model")
+            ">= 2e6 steps/s",
+            best(tp) >= 2e6,
+            lower_is_better=False,
+            note=f"max |Δ| vs Python {dev:.1e}" if label == "step" else "the default model",
+        )
         rt = Stats(tp.med / FS, tp.lo / FS, tp.hi / FS, tp.n, tp.cpu and tp.cpu / FS)
-        add("loop", f"real-time factor @20 kHz, {label}", "x", rt, target=">= 100x",
-            ok=best(rt) >= 100)
+        add(
+            "loop",
+            f"real-time factor @20 kHz, {label}",
+            "x",
+            rt,
+            target=">= 100x",
+            ok=best(rt) >= 100,
+        )
     add("loop", "pure-Python loop (step)", "steps/s", py_tp, note=f"{m_py} steps per repeat")
 
 
 def _cargo() -> str | None:
-    return shutil.which("cargo") or (str(Path.home() / ".cargo/bin/cargo")
-                                     if (Path.home() / ".cargo/bin/cargo").exists() else None)
+    return shutil.which("cargo") or (
+        str(Path.home() / ".cargo/bin/cargo")
+        if (Path.home() / ".cargo/bin/cargo").exists()
+        else None
+    )
 
 
 def bench_latency(q: bool, fx_lin: dict) -> None:
@@ -340,10 +420,19 @@ def bench_latency(q: bool, fx_lin: dict) -> None:
     t0 = time.perf_counter()
     build = subprocess.run(
         [cargo, "build", "--release", "-q", "-p", "pms-core", "--example", "latency"],
-        cwd=ROOT, capture_output=True, text=True, check=False)
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     if build.returncode != 0:
-        add("latency", "composite step", "ns", None,
-            note="cargo build failed: " + build.stderr.strip().splitlines()[-1])
+        add(
+            "latency",
+            "composite step",
+            "ns",
+            None,
+            note="cargo build failed: " + build.stderr.strip().splitlines()[-1],
+        )
         return
     print(f"  (example built / up to date in {time.perf_counter() - t0:.1f} s)")
     exe = ROOT / "target" / "release" / "examples" / "latency"
@@ -352,8 +441,9 @@ def bench_latency(q: bool, fx_lin: dict) -> None:
         write_fixture(fx_lin, path)
         runs = []
         for _ in range(3 if q else 5):
-            out = subprocess.run([str(exe), path, "1000000"], capture_output=True, text=True,
-                                 check=True).stdout
+            out = subprocess.run(
+                [str(exe), path, "1000000"], capture_output=True, text=True, check=True
+            ).stdout
             line = next(ln for ln in out.splitlines() if ln.startswith("latency_ns"))
             runs.append({k: float(v) for k, v in (t.split("=") for t in line.split()[1:])})
     get = lambda k: Stats.of([r[k] for r in runs])
@@ -363,8 +453,13 @@ def bench_latency(q: bool, fx_lin: dict) -> None:
     add("latency", "composite step p99", "ns", get("p99"))
     p999 = get("p99.9")
     add("latency", "composite step p99.9", "ns", p999, target="<= 2000 ns", ok=p999.med <= 2000)
-    add("latency", "composite step max", "ns", get("max"),
-        note="max: OS preemption on a shared machine dominates")
+    add(
+        "latency",
+        "composite step max",
+        "ns",
+        get("max"),
+        note="max: OS preemption on a shared machine dominates",
+    )
 
 
 def _sweep_run(p):
@@ -373,7 +468,7 @@ def _sweep_run(p):
     plant, ctl = rust_loop(fx, weight_scale=scale, gain_scale=gain)
     r = square_reference(m)
     y, _, r_f = pms.closed_loop(plant, ctl, r, preview=3)
-    return float(np.sqrt(np.mean((r_f - y)[m // 2:] ** 2)))
+    return float(np.sqrt(np.mean((r_f - y)[m // 2 :] ** 2)))
 
 
 def _probe(_):
@@ -391,8 +486,10 @@ def bench_sweep(q: bool, fx_lin: dict) -> None:
     n_runs = 2 * cores if q else 4 * cores
     reps = 3 if q else 5
     rng = np.random.default_rng(3)
-    params = [(fx_lin, m, float(s), float(g))
-              for s, g in zip(rng.uniform(0.9, 1.1, n_runs), rng.uniform(0.95, 1.05, n_runs))]
+    params = [
+        (fx_lin, m, float(s), float(g))
+        for s, g in zip(rng.uniform(0.9, 1.1, n_runs), rng.uniform(0.95, 1.05, n_runs))
+    ]
     serial = [_sweep_run(p) for p in params[:2]]  # warm-up (and a check below)
     times = {key: [] for key in ("s1", "sn", "p1", "pn")}
     for _ in range(reps):
@@ -411,10 +508,22 @@ def bench_sweep(q: bool, fx_lin: dict) -> None:
     probe = Stats.of(t["p1"] / t["pn"])
     add("sweep", f"{n_runs} runs x {m} steps, 1 thread", "s", Stats.of(t["s1"]))
     add("sweep", f"{n_runs} runs x {m} steps, {cores} threads", "s", Stats.of(t["sn"]))
-    add("sweep", f"thread speed-up ({cores} cores)", "x", speed, target=">= 1.7x",
-        ok=speed.med >= 1.7, note="per repeat t1/tN")
-    add("sweep", "same, GIL-free C probe (sha256)", "x", probe,
-        note="what the cores allowed at that moment: the sweep cannot beat it")
+    add(
+        "sweep",
+        f"thread speed-up ({cores} cores)",
+        "x",
+        speed,
+        target=">= 1.7x",
+        ok=speed.med >= 1.7,
+        note="per repeat t1/tN",
+    )
+    add(
+        "sweep",
+        "same, GIL-free C probe (sha256)",
+        "x",
+        probe,
+        note="what the cores allowed at that moment: the sweep cannot beat it",
+    )
 
 
 def bench_design(q: bool) -> None:
@@ -435,8 +544,13 @@ def bench_design(q: bool) -> None:
             ts.append(time.perf_counter() - t0)
             if ts[-1] > 60:
                 break
-        add("design", "piezo D-K design (design_feedback)", "s", Stats.of(ts),
-            note="PMSModel.paper(), default options")
+        add(
+            "design",
+            "piezo D-K design (design_feedback)",
+            "s",
+            Stats.of(ts),
+            note="PMSModel.paper(), default options",
+        )
     else:
         add("design", "piezo D-K design", "s", None, note="not available yet")
     exe = shutil.which("pms", path=os.path.dirname(sys.executable)) or shutil.which("pms")
@@ -455,8 +569,14 @@ def bench_design(q: bool) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         try:
-            run = subprocess.run([exe, "reproduce", "--out", tmp, *args], capture_output=True,
-                                 text=True, cwd=tmp, check=False, timeout=3600)
+            run = subprocess.run(
+                [exe, "reproduce", "--out", tmp, *args],
+                capture_output=True,
+                text=True,
+                cwd=tmp,
+                check=False,
+                timeout=3600,
+            )
         except subprocess.TimeoutExpired:
             add("design", "pms reproduce", "s", None, note="did not finish within an hour")
             return
@@ -465,8 +585,13 @@ def bench_design(q: bool) -> None:
         tail = (run.stderr.strip().splitlines() or ["?"])[-1]
         add("design", "pms reproduce", "s", None, note=f"failed ({run.returncode}): {tail}")
         return
-    add("design", "pms reproduce" + (" " + " ".join(args) if args else ""), "s",
-        Stats.of([dt]), note="one run, end to end (a new process)")
+    add(
+        "design",
+        "pms reproduce" + (" " + " ".join(args) if args else ""),
+        "s",
+        Stats.of([dt]),
+        note="one run, end to end (a new process)",
+    )
 
 
 # --------------------------------------------------------------------------------- main
@@ -536,10 +661,14 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     meta = machine()
     meta["quick"] = args.quick
-    print(f"pms benchmark suite {'(quick) ' if args.quick else ''}- {meta['date_utc']} UTC, "
-          f"{meta['cpu']}, {meta['cores']} cores, load {meta['load_avg']}")
-    print(f"python {meta['python']}, numpy {meta['numpy']}, scipy {meta['scipy']}, "
-          f"OPENBLAS_CORETYPE={meta['OPENBLAS_CORETYPE']}; values: median [min-max]")
+    print(
+        f"pms benchmark suite {'(quick) ' if args.quick else ''}- {meta['date_utc']} UTC, "
+        f"{meta['cpu']}, {meta['cores']} cores, load {meta['load_avg']}"
+    )
+    print(
+        f"python {meta['python']}, numpy {meta['numpy']}, scipy {meta['scipy']}, "
+        f"OPENBLAS_CORETYPE={meta['OPENBLAS_CORETYPE']}; values: median [min-max]"
+    )
     t_start = time.perf_counter()
     want = set(args.only or SECTIONS)
     fx_step = loop_fixture(50, "step")
@@ -559,12 +688,15 @@ def main(argv=None) -> int:
     meta["elapsed_s"] = time.perf_counter() - t_start
     meta["load_avg_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     missed = [r.name for r in ROWS if r.ok is False]
-    print(f"\n{sum(r.ok is True for r in ROWS)} targets met, {len(missed)} missed"
-          f"{': ' + ', '.join(missed) if missed else ''}; {meta['elapsed_s']:.0f} s, "
-          f"load at the end {meta['load_avg_end']}")
+    print(
+        f"\n{sum(r.ok is True for r in ROWS)} targets met, {len(missed)} missed"
+        f"{': ' + ', '.join(missed) if missed else ''}; {meta['elapsed_s']:.0f} s, "
+        f"load at the end {meta['load_avg_end']}"
+    )
     if args.json:
-        Path(args.json).write_text(json.dumps({"machine": meta, "rows": [asdict(r) for r in ROWS]},
-                                              indent=1))
+        Path(args.json).write_text(
+            json.dumps({"machine": meta, "rows": [asdict(r) for r in ROWS]}, indent=1)
+        )
     if args.markdown:
         Path(args.markdown).write_text(markdown(meta, ROWS))
     return 0

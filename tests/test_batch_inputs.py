@@ -33,8 +33,11 @@ def apply_fns():
     u = 50.0 + 40.0 * X
     return {
         "sos": (lambda: pms.SosFilter(SOS), lambda f, v: f.apply(v), X),
-        "ss": (lambda: pms.StateSpaceFilter([[0.5, 0.1], [0.0, 0.8]], [1.0, 0.5], [1.0, -1.0], 0.2),
-               lambda f, v: f.apply(v), X),
+        "ss": (
+            lambda: pms.StateSpaceFilter([[0.5, 0.1], [0.0, 0.8]], [1.0, 0.5], [1.0, -1.0], 0.2),
+            lambda f, v: f.apply(v),
+            X,
+        ),
         "plant": (lag_plant, lambda f, v: f.apply(v), u),
         "controller": (controller, lambda f, v: f.apply(v, np.zeros(len(v))), u),
     }

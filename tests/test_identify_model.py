@@ -122,8 +122,9 @@ def test_summary_and_figure(bench, tmp_path):
 def test_model_json_round_trip_is_exact(bench, tmp_path):
     _, ident, _ = bench
     path = tmp_path / "model.json"
-    csvio.save_model(ident.model, path)
-    back = csvio.load_model(path)
+    pms.save(ident.model, path)
+    back = pms.load(path)
+    assert isinstance(back, pms.PMSModel)
     for field in (
         "tau",
         "amp_wn",
@@ -141,10 +142,10 @@ def test_model_json_round_trip_is_exact(bench, tmp_path):
     np.testing.assert_array_equal(back.hysteresis.weights, ident.model.hysteresis.weights)
     assert back.hysteresis.offset == ident.model.hysteresis.offset
     d = json.loads(path.read_text())
-    d["version"] = 99
+    d["format_version"] = 99
     path.write_text(json.dumps(d))
     with pytest.raises(ValueError, match="version"):
-        csvio.load_model(path)
+        pms.load(path)
 
 
 def test_identify_rejects_bad_benches():
@@ -195,7 +196,7 @@ def test_cli_identify_from_csv(tmp_path, capsys):
     assert _cli(["identify", str(data), "--fs", str(fs), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "mechanical" in printed
-    model = csvio.load_model(out)
+    model = pms.load(out)
     assert model.mech_wn == pytest.approx(true.mech_wn, rel=0.01)
     assert (tmp_path / "model.png").stat().st_size > 10_000
     # Records that are not the sequence are refused with the reason.

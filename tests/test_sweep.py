@@ -21,8 +21,7 @@ def robustness_run(p: dict) -> float:
     bench = pms.Preisach(model.weights * p["hyst"], lo, hi)
     # G: one lag (strictly proper, 2 kHz) scaled by the gain perturbation.
     a = np.exp(-2 * np.pi * 2000.0 / 20_000.0)
-    plant = pms.Plant(bench, pms.StateSpaceFilter([[a]], [[1 - a]], [[p["gain"]]], [[0.0]]),
-                      lo, hi)
+    plant = pms.Plant(bench, pms.StateSpaceFilter([[a]], [[1 - a]], [[p["gain"]]], [[0.0]]), lo, hi)
     # K: an integrator, 5 V/µm per second at 20 kHz (V per µm of error).
     ctl = pms.CompositeController(
         hysteresis_inverse=model.inverse(),
@@ -41,8 +40,9 @@ def robustness_run(p: dict) -> float:
 
 PARAMS = [
     {"seed": s, "hyst": h, "gain": g}
-    for s, (h, g) in enumerate([(1.0, 1.0), (0.9, 1.05), (1.1, 0.95), (0.95, 0.9), (1.05, 1.1),
-                                (1.0, 0.8)])
+    for s, (h, g) in enumerate(
+        [(1.0, 1.0), (0.9, 1.05), (1.1, 0.95), (0.95, 0.9), (1.05, 1.1), (1.0, 0.8)]
+    )
 ]
 
 

@@ -15,6 +15,7 @@ _COMMANDS: tuple[tuple[str, str], ...] = (
     ("figures", "pms.plots"),
     ("identify", "pms.identify.cli"),
     ("reproduce", "pms.reproduce_cli"),
+    ("export-coefficients", "pms.export_cli"),
 )
 
 

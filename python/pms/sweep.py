@@ -146,8 +146,9 @@ def sweep(
 
     own = executor is None
     if own:
-        executor = ThreadPoolExecutor(max_workers=min(total, _cpu_count()),
-                                      thread_name_prefix="pms.sweep")
+        executor = ThreadPoolExecutor(
+            max_workers=min(total, _cpu_count()), thread_name_prefix="pms.sweep"
+        )
     finished: queue.SimpleQueue[int] = queue.SimpleQueue()
     futures = []
     try:

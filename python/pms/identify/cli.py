@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+import pms
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -95,7 +97,7 @@ def run(args) -> int:
         )
     ident = fit_recording(plan, y, n=args.n, pairs=args.pairs)
     print(ident.summary())
-    csvio.save_model(ident.model, args.out)
+    pms.save(ident.model, args.out)
     fig = args.figure or str(Path(args.out).with_suffix(".png"))
     identification_figure(ident, fig)
     print(f"wrote {args.out} and {fig}")
