@@ -35,7 +35,7 @@ def test_rows_have_every_scenario_and_controller(quick):
     keys = {(r["scenario"], r["controller"]) for r in report.rows}
     assert keys == {(s, c) for s in X.SCENARIOS for c in X.CONTROLLERS}
     for r in report.rows:
-        assert set(r) >= {"scenario", "controller", "rms_um", "peak_um", "amplitude_um"}
+        assert set(r) >= {"scenario", "controller", "rms_um", "rms_r_um", "peak_um", "amplitude_um"}
         assert np.isfinite(r["rms_um"]) and r["rms_um"] > 0
         assert r["peak_um"] >= r["rms_um"]
         assert not r["fault"]

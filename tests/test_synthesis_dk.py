@@ -137,9 +137,10 @@ def test_fit_scale_recovers_a_known_scale():
 
 
 def test_reduce_keeps_dc_and_the_integrator():
-    rng = np.random.default_rng(4)
-    stable = control.rss(8, 1, 1)
-    stable = control.ss(np.asarray(stable.A) - 0.5 * np.eye(8), stable.B, stable.C, stable.D)
+    rng = np.random.default_rng(4)  # a fixed random stable system: the test is reproducible
+    A = rng.normal(size=(8, 8))
+    A -= (np.max(np.linalg.eigvals(A).real) + 0.5) * np.eye(8)
+    stable = control.ss(A, rng.normal(size=(8, 1)), rng.normal(size=(1, 8)), 0.0)
     K = control.parallel(stable, control.ss(control.tf([3.0], [1.0, 1e-4])))
     K = control.parallel(K, control.ss(control.tf([1.0], [1 / 1e5, 1.0])))  # a fast mode
     Kr = reduce(K, 4, fast_hz=1e3)
@@ -147,7 +148,6 @@ def test_reduce_keeps_dc_and_the_integrator():
     assert control.dcgain(Kr) == pytest.approx(control.dcgain(K), rel=1e-6)
     assert np.min(np.abs(Kr.poles())) == pytest.approx(1e-4, rel=1e-6)
     assert np.max(np.abs(Kr.poles())) < 2 * np.pi * 1e3
-    assert rng is not None
     with pytest.raises(ValueError, match="order"):
         reduce(K, -1)
     unstable = control.ss(control.tf([1.0], [1.0, -1.0])) * control.ss(control.tf(1, [1, 1e-5]))

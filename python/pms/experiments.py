@@ -177,14 +177,18 @@ def default_bench(base: Any | None = None) -> Any:
 
 
 def score(result: ClosedLoopResult, scenario: str) -> dict[str, Any]:
-    """A table row: RMS and peak of e, and the reference amplitude, over the settled half."""
+    """A table row: RMS and peak of e, RMS of r − y, and the amplitude of F r, over the settled half."""
     k = result.settled()
     e = result.e[k]
     rf = result.r_f[k]
+    # e = F r − y is what the controllers are judged on (the paper's pre-filtered reference); the
+    # error against r itself also carries what F removes (its edges, and ≤ 5 % of a sine's amplitude).
+    e_r = result.r[k] - result.y[k]
     return {
         "scenario": scenario,
         "controller": result.controller,
         "rms_um": float(np.sqrt(np.mean(e**2))),
+        "rms_r_um": float(np.sqrt(np.mean(e_r**2))),
         "peak_um": float(np.max(np.abs(e))),
         "amplitude_um": float(0.5 * (rf.max() - rf.min())),
         "u_min_V": float(result.u.min()),

@@ -37,14 +37,14 @@ def format_table(report: Any) -> str:
     """The RMS table as fixed-width text (what the CLI prints), the paper's numbers beside."""
     head = (
         f"{'scenario':<10} {'controller':<20} {'RMS e (µm)':>11} {'peak |e| (µm)':>14} "
-        f"{'ampl. (µm)':>11} {'paper (µm)':>11}"
+        f"{'RMS r-y (µm)':>13} {'ampl. (µm)':>11} {'paper (µm)':>11}"
     )
     lines = [head, "-" * len(head)]
     for r in report.rows:
         paper = report.paper_rms_um.get(r["scenario"]) if r["controller"] == "composite" else None
         lines.append(
             f"{r['scenario']:<10} {r['controller']:<20} {r['rms_um']:>11.3f} "
-            f"{r['peak_um']:>14.3f} {r['amplitude_um']:>11.2f} "
+            f"{r['peak_um']:>14.3f} {r['rms_r_um']:>13.3f} {r['amplitude_um']:>11.2f} "
             f"{(f'{paper:.2f}' if paper is not None else ''):>11}"
         )
     lines.append("")
@@ -158,6 +158,7 @@ def report_markdown(report: Any) -> str:
                 r["controller"],
                 _fmt(r["rms_um"]),
                 _fmt(r["peak_um"]),
+                _fmt(r["rms_r_um"]),
                 _fmt(r["amplitude_um"], 2),
                 f"{r['u_min_V']:.1f} … {r['u_max_V']:.1f}",
                 _fmt(paper, 2) if paper is not None else "",
@@ -169,13 +170,30 @@ def report_markdown(report: Any) -> str:
             "controller",
             "RMS e (µm)",
             "peak abs(e) (µm)",
-            "amplitude (µm)",
+            "RMS r − y (µm)",
+            "amplitude of F r (µm)",
             "u (V)",
             "paper (µm)",
         ],
         rows,
     )
-    L.append("")
+    L += [
+        "",
+        (
+            "e = F r − y is the error the paper reports and the controllers are judged on. RMS r − y "
+            "is the error against the raw reference: on square20 it is dominated by the edges F "
+            "rounds off (by design), on sine600 by the ≤ 5 % of amplitude F keeps from the 600 Hz "
+            "sine; compare the paper's numbers with e, and read r − y as what F costs."
+        ),
+        "",
+        (
+            "The bench differs from the design model by a few per cent in every parameter but has the "
+            "model's structure, and identification recovers it closely (see below): that is why the "
+            "feed-forward alone is already accurate here, and why the composite variants gain over it "
+            "by rejecting the residual model error and the creep, not by correcting a gross mismatch."
+        ),
+        "",
+    ]
     for sc, paper in report.paper_rms_um.items():
         try:
             best = report.best_composite(sc)

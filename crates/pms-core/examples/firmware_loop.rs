@@ -103,9 +103,9 @@ pub struct Summary {
     /// RMS of r_f − y over the second half (µm).
     pub rms_settled: f64,
     /// y at every `CHECK_EVERY` samples.
-    pub y_check: [f64; expected::N_STEPS / expected::CHECK_EVERY],
+    pub y_check: [f64; N_CHECK],
     /// u at the same samples.
-    pub u_check: [f64; expected::N_STEPS / expected::CHECK_EVERY],
+    pub u_check: [f64; N_CHECK],
     /// min and max of u (V).
     pub u_range: (f64, f64),
     /// Whether the controller's fault flag was set.
@@ -190,7 +190,7 @@ pub fn run() -> Summary {
     assert!(plant.strictly_proper());
 
     let n = expected::N_STEPS;
-    let mut y_check = [0.0; expected::N_STEPS / expected::CHECK_EVERY];
+    let mut y_check = [0.0; N_CHECK];
     let mut u_check = y_check;
     let (mut sq, mut u_lo, mut u_hi) = (0.0, f64::INFINITY, f64::NEG_INFINITY);
 
@@ -226,10 +226,29 @@ pub fn run() -> Summary {
     }
 }
 
+/// Samples checked: k = 0, CHECK_EVERY, … below N_STEPS. CHECK_EVERY does not divide the
+/// reference period, so the checks fall on edges, overshoots and plateaus alike.
+const N_CHECK: usize = expected::N_STEPS.div_ceil(expected::CHECK_EVERY);
+
 /// Compare a run with the trace Python recorded; a message on the first difference.
 pub fn check(s: &Summary) -> Result<(), String> {
     if s.allocations != 0 {
         return Err(format!("the loop allocated {} times", s.allocations));
+    }
+    if expected::Y_CHECK.len() != N_CHECK || expected::U_CHECK.len() != N_CHECK {
+        return Err(format!(
+            "expected.rs holds {} / {} checkpoints, the loop records {N_CHECK}",
+            expected::Y_CHECK.len(),
+            expected::U_CHECK.len()
+        ));
+    }
+    // The sum of squares runs in another order than numpy's pairwise mean: equal to rounding.
+    if (s.rms_settled - expected::RMS_SETTLED).abs() > 1e-9 * expected::RMS_SETTLED {
+        return Err(format!(
+            "settled RMS {:e}, Python gave {:e}",
+            s.rms_settled,
+            expected::RMS_SETTLED
+        ));
     }
     for (k, (got, want)) in s.y_check.iter().zip(expected::Y_CHECK).enumerate() {
         if got.to_bits() != want.to_bits() {

@@ -23,7 +23,7 @@ HERE = Path(__file__).resolve().parent
 FS = 20_000.0
 TS = 1.0 / FS
 N_STEPS = 20_000  # 1 s
-CHECK_EVERY = 1_000
+CHECK_EVERY = 997  # prime: does not divide the 1000-sample period of the 20 Hz square
 
 
 def plant() -> pms.Plant:
