@@ -20,7 +20,7 @@ def _generator():
 
 
 def _const(text: str, name: str) -> np.ndarray:
-    body = re.search(rf"pub const {name}: &\[f64\] = &\[(.*?)\];", text, re.S).group(1)
+    body = re.search(rf"pub const {name}: &\[f64\] = &\[(.*?)\];", text, re.DOTALL).group(1)
     return np.array([float(v) for v in body.split(",")])
 
 
