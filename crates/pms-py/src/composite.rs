@@ -132,17 +132,6 @@ impl PyCompositeController {
         self.inner.reset();
     }
 
-    /// An independent copy.
-    fn copy(&self) -> Self {
-        self.clone()
-    }
-    fn __copy__(&self) -> Self {
-        self.clone()
-    }
-    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
-        self.clone()
-    }
-
     /// True once a non-finite input was seen since the last reset.
     #[getter]
     fn fault(&self) -> bool {
@@ -263,6 +252,8 @@ fn closed_loop<'py>(
     }
     Ok((y, u, rf))
 }
+
+impl_copy!(PyCompositeController);
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyCompositeController>()?;

@@ -90,16 +90,6 @@ impl PySosFilter {
         self.inner.reset();
     }
 
-    /// An independent copy (coefficients and state).
-    fn copy(&self) -> Self {
-        self.clone()
-    }
-    fn __copy__(&self) -> Self {
-        self.clone()
-    }
-    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
-        self.clone()
-    }
     fn __repr__(&self) -> String {
         format!("SosFilter(n_sections={})", self.inner.coeffs.n_sections())
     }
@@ -234,16 +224,6 @@ impl PyStateSpaceFilter {
         self.inner.reset();
     }
 
-    /// An independent copy (coefficients and state).
-    fn copy(&self) -> Self {
-        self.clone()
-    }
-    fn __copy__(&self) -> Self {
-        self.clone()
-    }
-    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
-        self.clone()
-    }
     fn __repr__(&self) -> String {
         format!("StateSpaceFilter(order={})", self.inner.coeffs.order())
     }
@@ -269,6 +249,9 @@ pub(crate) fn lti_to_py<'py>(py: Python<'py>, lti: &Lti) -> PyResult<Bound<'py, 
         Lti::StateSpace(f) => Bound::new(py, PyStateSpaceFilter { inner: *f })?.into_any(),
     })
 }
+
+impl_copy!(PySosFilter);
+impl_copy!(PyStateSpaceFilter);
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySosFilter>()?;

@@ -58,17 +58,6 @@ impl PyPlant {
         self.inner.reset();
     }
 
-    /// An independent copy.
-    fn copy(&self) -> Self {
-        self.clone()
-    }
-    fn __copy__(&self) -> Self {
-        self.clone()
-    }
-    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
-        self.clone()
-    }
-
     #[getter]
     fn u_min(&self) -> f64 {
         self.inner.limits().0
@@ -104,6 +93,8 @@ impl PyPlant {
         format!("Plant(u_min={lo}, u_max={hi})")
     }
 }
+
+impl_copy!(PyPlant);
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPlant>()?;

@@ -133,19 +133,6 @@ impl PyPreisach {
         self.inner.reset();
     }
 
-    /// An independent copy (same table, shared; own memory).
-    fn copy(&self) -> Self {
-        self.clone()
-    }
-
-    fn __copy__(&self) -> Self {
-        self.clone()
-    }
-
-    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
-        self.clone()
-    }
-
     /// The stateful inverse Γ⁻¹ (µm → V), starting from this operator's current memory.
     fn inverse(&self) -> PyPreisachInverse {
         PyPreisachInverse {
@@ -389,16 +376,6 @@ impl PyPreisachInverse {
     fn reset(&mut self) {
         self.inner.reset();
     }
-    /// An independent copy.
-    fn copy(&self) -> Self {
-        self.clone()
-    }
-    fn __copy__(&self) -> Self {
-        self.clone()
-    }
-    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
-        self.clone()
-    }
     /// The last returned input (V).
     #[getter]
     fn output(&self) -> f64 {
@@ -422,6 +399,9 @@ impl PyPreisachInverse {
         )
     }
 }
+
+impl_copy!(PyPreisach);
+impl_copy!(PyPreisachInverse);
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPreisach>()?;
