@@ -7,32 +7,10 @@ use pms_core::lti::{Lti, Sos, StateSpace};
 use pms_core::plant::Plant;
 use pms_core::preisach::{Interpolation, Preisach, PreisachInverse};
 use pms_core::Process;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    // Only the test's own thread is counted (the harness may allocate on its threads).
-    static COUNTED: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNTED.with(|c| c.get()) {
-            ALLOCS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
+mod alloc_counter;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
 
 #[test]
 fn plant_and_controller_steps_do_not_allocate() {
@@ -61,8 +39,8 @@ fn plant_and_controller_steps_do_not_allocate() {
     let lin2 = Lti::StateSpace(StateSpace::new(&[0.8], &[0.2], &[1.0], 0.0).unwrap());
     let mut p2 = Plant::new(gamma, lin2, -20.0, 120.0).unwrap();
 
-    COUNTED.with(|c| c.set(true));
-    let before = ALLOCS.load(Ordering::SeqCst);
+    alloc_counter::start();
+    let before = alloc_counter::allocations();
     closed_loop(
         &mut p2,
         &mut c2,
@@ -78,7 +56,7 @@ fn plant_and_controller_steps_do_not_allocate() {
     .unwrap();
     c2.reset();
     p2.reset();
-    let mid = ALLOCS.load(Ordering::SeqCst);
+    let mid = alloc_counter::allocations();
     for &rk in &r {
         let yk = p.output_peek();
         let uk = c.step(rk, yk);
@@ -101,7 +79,7 @@ fn plant_and_controller_steps_do_not_allocate() {
         },
     )
     .unwrap();
-    let end = ALLOCS.load(Ordering::SeqCst);
+    let end = alloc_counter::allocations();
     assert_eq!((mid - before, end - mid), (0, 0));
     assert!(u.contains(&120.0), "the run reached saturation");
 }

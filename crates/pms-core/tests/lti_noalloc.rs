@@ -2,32 +2,10 @@
 //! test thread only).
 use pms_core::lti::{Lookahead, Lti, Sos, StateSpace};
 use pms_core::Process;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    // Only the test's own thread is counted (the harness may allocate on its threads).
-    static COUNTED: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNTED.with(|c| c.get()) {
-            ALLOCS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
+mod alloc_counter;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
 
 #[test]
 fn steps_do_not_allocate() {
@@ -36,8 +14,8 @@ fn steps_do_not_allocate() {
     let mut any = Lti::StateSpace(ss);
     let x = [0.5; 256];
     let mut y = [0.0; 256];
-    COUNTED.with(|c| c.set(true));
-    let before = ALLOCS.load(Ordering::SeqCst);
+    alloc_counter::start();
+    let before = alloc_counter::allocations();
     for k in 0..1000 {
         let v = k as f64;
         let _ = sos.process(v);
@@ -52,5 +30,5 @@ fn steps_do_not_allocate() {
     }
     sos.block(&x, &mut y);
     ss.block(&x, &mut y);
-    assert_eq!(ALLOCS.load(Ordering::SeqCst), before);
+    assert_eq!(alloc_counter::allocations(), before);
 }

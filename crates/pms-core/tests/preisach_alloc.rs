@@ -2,38 +2,10 @@
 //! thread only: the harness may allocate on its main thread meanwhile).
 use pms_core::preisach::{Interpolation, Preisach, PreisachInverse};
 use pms_core::Process;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, s: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(p, l, s) }
-    }
-}
+mod alloc_counter;
 
 #[global_allocator]
-static A: Counting = Counting;
+static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
 
 #[test]
 fn process_does_not_allocate() {
@@ -52,8 +24,8 @@ fn process_does_not_allocate() {
         let mut small = Preisach::with_table(table, 6).unwrap();
         let total = h.table().total();
         let mut acc = 0.0;
-        let before = ALLOCS.load(Ordering::SeqCst);
-        COUNTING.with(|c| c.set(true));
+        let before = alloc_counter::allocations();
+        alloc_counter::start();
         for k in 0..20_000 {
             // Decaying oscillation (many nested reversals), saturation, and a NaN.
             let t = k as f64;
@@ -62,8 +34,8 @@ fn process_does_not_allocate() {
             acc += h.process(u) + small.process(u);
             acc += hi.process(total * (0.5 + 0.6 * (t * 0.21).sin()));
         }
-        COUNTING.with(|c| c.set(false));
-        let after = ALLOCS.load(Ordering::SeqCst);
+        alloc_counter::stop();
+        let after = alloc_counter::allocations();
         assert_eq!(after, before, "process allocated {} times", after - before);
         assert!(acc.is_finite());
         assert!(h.fault());
