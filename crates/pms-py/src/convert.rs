@@ -6,19 +6,25 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::IntoPyDict;
 
-/// `obj` as a float64 array (shape, contiguous copy) or a ValueError naming `name`.
-pub(crate) fn to_f64(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<usize>, Vec<f64>)> {
+/// `np.asarray(obj, dtype=float64, order="C")`, or a ValueError naming `name`. C order because
+/// the callers read the memory as row-major (a Fortran-ordered A would be read transposed).
+fn c_float_array<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     let np = obj.py().import("numpy")?;
-    // order="C": to_vec() copies memory order, so Fortran-ordered input must be made C-ordered.
     let kwargs = [("dtype", "float64"), ("order", "C")].into_py_dict(obj.py())?;
-    let arr = np
-        .call_method("asarray", (obj,), Some(&kwargs))
+    np.call_method("asarray", (obj,), Some(&kwargs))
         .map_err(|e| {
             PyValueError::new_err(format!("{name}: cannot convert to a float64 array ({e})"))
-        })?;
-    let arr = arr
-        .cast::<PyArrayDyn<f64>>()
-        .map_err(|_| PyValueError::new_err(format!("{name}: not a numeric array")))?;
+        })?
+        .cast_into::<PyArrayDyn<f64>>()
+        .map_err(|_| PyValueError::new_err(format!("{name}: not a numeric array")))
+}
+
+/// `obj` as a float64 array (shape, contiguous copy) or a ValueError naming `name`.
+pub(crate) fn to_f64(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<usize>, Vec<f64>)> {
+    let arr = c_float_array(obj, name)?;
     let shape = arr.shape().to_vec();
     let data = arr
         .to_vec()
@@ -33,16 +39,7 @@ pub(crate) fn signal_view<'py>(
     obj: &Bound<'py, PyAny>,
     name: &str,
 ) -> PyResult<PyReadonlyArray1<'py, f64>> {
-    let np = obj.py().import("numpy")?;
-    let kwargs = [("dtype", "float64"), ("order", "C")].into_py_dict(obj.py())?;
-    let arr = np
-        .call_method("asarray", (obj,), Some(&kwargs))
-        .map_err(|e| {
-            PyValueError::new_err(format!("{name}: cannot convert to a float64 array ({e})"))
-        })?;
-    let arr = arr
-        .cast_into::<PyArrayDyn<f64>>()
-        .map_err(|_| PyValueError::new_err(format!("{name}: not a numeric array")))?;
+    let arr = c_float_array(obj, name)?;
     if arr.ndim() != 1 {
         return Err(PyValueError::new_err(format!(
             "{name} must be 1-D, got shape {:?}",
