@@ -166,13 +166,26 @@ def test_exact_sine_keeps_u_in_range_once_started(paper):
 def test_square_prefilter_edge_timing(paper):
     """A square keeps the smoothing F, no slower than the spec: F r (preview included) reaches
     90 % of an edge ≤ 1 ms after r's edge and stays within 1 % from 1.5 ms on (achieved: 0.70
-    and 1.15 ms at the 250 Hz corner)."""
+    and 1.15 ms at 250 Hz; 0.90 and 1.45 ms at the reproduce scenario's 200 Hz, the slowest
+    corner in 10 Hz steps inside the spec: 190 Hz takes 1.55 ms to settle)."""
     from pms.design.composite import design_composite
     from pms.paper.reproduce import edge_timing
+    from pms.paper.scenarios import SCENARIOS
 
-    ctrl = design_composite(
-        paper, 20e3, reference_hz=20.0, smooth_reference=False, prefilter_hz=250.0, feedback=None
-    )
-    assert ctrl.feedforward_design.correction is None
-    t = edge_timing(ctrl)
+    def timing(corner):
+        ctrl = design_composite(
+            paper,
+            20e3,
+            reference_hz=20.0,
+            smooth_reference=False,
+            prefilter_hz=corner,
+            feedback=None,
+        )
+        assert ctrl.feedforward_design.correction is None
+        return edge_timing(ctrl)
+
+    t = timing(250.0)
+    assert t["edge_90_ms"] <= 0.75 and t["edge_1pct_ms"] <= 1.2
+    t = timing(SCENARIOS["square20"].prefilter_hz)
     assert t["edge_90_ms"] <= 1.0 and t["edge_1pct_ms"] <= 1.5
+    assert timing(190.0)["edge_1pct_ms"] > 1.5

@@ -138,9 +138,14 @@ SCENARIOS: dict[str, Scenario] = {
         name="square20",
         reference_hz=20.0,
         duration_s=0.5,
-        prefilter_hz=250.0,
+        # The slowest Bessel corner (10 Hz steps) inside the spec of DESIGN.md (90 % of an edge
+        # within 1 ms, within 1 % from 1.5 ms): 0.90 / 1.45 ms at 200 Hz, 0.70 / 1.15 at
+        # 250 Hz. A slower edge has less content where the model is least accurate: on a
+        # member with the design model a few per cent off (τ +5 %, ω_a −3 %, ω_m +1 %) the
+        # feed-forward's RMS(F r − y) is 0.086 µm at 200 Hz against 0.114 at 250 Hz.
+        prefilter_hz=200.0,
         amplitude_um=20.0,
-        description="20 Hz square between 20 and 60 µm through F (250 Hz pre-filter)",
+        description="20 Hz square between 20 and 60 µm through F (200 Hz pre-filter)",
         signal=partial(square_wave, f_hz=20.0, low=20.0, high=60.0),
         title="20 Hz square, 20–60 µm",
         plot_periods=2.0,
