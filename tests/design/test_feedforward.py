@@ -189,3 +189,38 @@ def test_square_prefilter_edge_timing(paper):
     t = timing(SCENARIOS["square20"].prefilter_hz)
     assert t["edge_90_ms"] <= 1.0 and t["edge_1pct_ms"] <= 1.5
     assert timing(190.0)["edge_1pct_ms"] > 1.5
+
+
+@pytest.mark.parametrize("delay_samples", [1.0, 1.5, 2.8])
+def test_feedforward_compensates_the_model_delay(paper, delay_samples):
+    """On a plant with a delay (and a 2.3 kHz mode) that the design model has too, the
+    feed-forward alone tracks: a 600 Hz sine to RMS(r − y) ≤ 0.012 µm (achieved 0.0076-0.0090;
+    the hysteresis inverse's start-up is what is left) and F r on a square to ≤ 1e-8 µm
+    (achieved ≤ 3.3e-9). Without the delay in the inverse the sine's error is the delay's:
+    2 sin(π·600·d/fs)·7.07 µm = 1.3 µm for one sample."""
+    import dataclasses
+
+    from pms.design.composite import design_composite
+    from pms.design.feedforward import design_feedforward
+    from pms.paper.scenarios import SCENARIOS
+    from pms.simulate import simulate_closed_loop
+
+    fs = 20e3
+    m = dataclasses.replace(
+        paper, delay=delay_samples / fs, extra_modes=((2 * math.pi * 2300.0, 0.02),)
+    )
+    for name, limit in (("sine600", 0.012), ("square20", 1e-8)):
+        sc = SCENARIOS[name]
+        n = round(sc.duration_s * fs)
+        r = sc.reference(fs, (n + 200) / fs)
+        if sc.smooth:
+            ffd = design_feedforward(m, fs, reference_hz=sc.reference_hz, harmonics=sc.harmonics)
+        else:
+            ffd = design_feedforward(m, fs, prefilter_hz=sc.prefilter_hz, reference_hz=20.0)
+        ctrl = design_composite(
+            m, fs, feedback=None, prefilter_hz=ffd.prefilter_hz, feedforward_design=ffd
+        )
+        res = simulate_closed_loop(m, ctrl, r, fs, noise=False, seed=0).head(n)
+        e = ((res.r if sc.smooth else res.r_f) - res.y)[n // 2 :]
+        assert np.sqrt(np.mean(e**2)) <= limit, name
+        assert m.u_min < res.u[n // 2 :].min() and res.u[n // 2 :].max() < m.u_max

@@ -1,5 +1,6 @@
 """discretize(): ZOH and Tustin into SOS, against independent references; bad input."""
 
+import dataclasses
 import math
 
 import control
@@ -214,3 +215,31 @@ def test_bad_input():
 def test_public_names():
     assert pms.discretize is discretize
     assert pms.lti.discretize is discretize
+
+
+@pytest.mark.parametrize("delay_samples", [1.0, 2.0, 0.3, 0.5, 0.7, 1.79, 0.999])
+def test_zoh_zpk_with_delay_equals_the_exact_delayed_zoh(paper, delay_samples):
+    """discrete_zpk(..., delay=) is the exact ZOH of G·e^{−s·delay} (zoh_with_delay, the state
+    space the Rust plant steps) to ≤ 1e-9 relative from 1 Hz to 0.45 fs (achieved ≤ 1e-10);
+    m (+1) more poles at the origin, one more zero for a fractional delay."""
+    from pms.lti.discretize import discrete_zpk
+    from pms.lti.realization import cascade_realization
+    from pms.lti.zoh import zoh_with_delay
+    from pms.lti.zpk import siso_zpk, zpk_eval
+
+    fs = 20e3
+    G = dataclasses.replace(paper, extra_modes=((2 * math.pi * 2300.0, 0.02),)).G()
+    z, p, k = siso_zpk(G)
+    A, B, C, D = cascade_realization(z, p, k)
+    zd, pd, kd = discrete_zpk(G, fs, delay=delay_samples / fs)
+    Ad, Bd, Cd, Dd = zoh_with_delay(A, B, C, D, 1 / fs, delay_samples / fs)
+    x = np.exp(2j * np.pi * np.geomspace(1.0, 0.45 * fs, 60) / fs)
+    ss = np.array([(Cd @ np.linalg.solve(v * np.eye(len(Ad)) - Ad, Bd) + Dd)[0, 0] for v in x])
+    got = np.array([kd * zpk_eval(zd, pd, v) for v in x])
+    assert np.max(np.abs(got / ss - 1)) < 1e-9
+    whole = math.floor(delay_samples + 1e-9)
+    fractional = delay_samples - whole > 1e-9
+    z0, p0, _ = discrete_zpk(G, fs)
+    assert np.count_nonzero(pd == 0) == whole + fractional
+    assert len(pd) == len(p0) + whole + fractional
+    assert len(zd) in (len(z0) + fractional, len(z0))  # θ → 1: the extra zero leaves (0.999)

@@ -124,8 +124,13 @@ def _uncancellable(zd: np.ndarray) -> np.ndarray:
     return (mag >= 1.0 - 1e-9) | ((zd.real < 0) & (mag > 0.8))
 
 
-def feedforward_design(G, fs: float, *, prefilter_hz: float, order: int | None = None):
-    """ZPETC inverse of the ZOH model of G times a Bessel pre-filter; see feedforward_filters."""
+def feedforward_design(
+    G, fs: float, *, prefilter_hz: float, order: int | None = None, delay: float = 0.0
+):
+    """ZPETC inverse of the ZOH model of G·e^{−s·delay} times a Bessel pre-filter; see
+    feedforward_filters. The delay's whole samples become preview (the inverse advances the
+    reference by them), its fraction is in the sampled plant (one more zero, inverted or
+    ZPETC-compensated as any other)."""
     fs = check_fs(fs)
     prefilter_hz = check_hz("prefilter_hz", prefilter_hz, fs)
     zc, pc, kc = siso_zpk(G)
@@ -145,7 +150,7 @@ def feedforward_design(G, fs: float, *, prefilter_hz: float, order: int | None =
     F = bessel_prefilter(order, prefilter_hz)
     zF, pF, kF = discrete_zpk(F, fs, "tustin", prewarp_hz=prefilter_hz)
 
-    zd, pd, kd = discrete_zpk(G, fs, "zoh")
+    zd, pd, kd = discrete_zpk(G, fs, "zoh", delay=delay)
     bad = _uncancellable(zd)
     za, zu = zd[~bad], zd[bad]
     r = len(pd) - len(zd)  # relative degree of the sampled plant (1 generically)
@@ -155,8 +160,12 @@ def feedforward_design(G, fs: float, *, prefilter_hz: float, order: int | None =
     # z^-(r + m_u) makes it causal (that many samples of preview).
     preview = r + m_u
     norm = np.prod(-zu / (1.0 - zu) ** 2) if m_u else 1.0
-    inv_z = np.concatenate([pd, 1.0 / zu, zF])
-    inv_p = np.concatenate([za, np.zeros(preview + m_u), pF])
+    # The delay's poles at the origin would become zeros at the origin of the inverse, against
+    # as many of its preview poles there: a pure advance, which the preview already counts.
+    at_origin = pd == 0
+    n_origin = int(np.count_nonzero(at_origin))
+    inv_z = np.concatenate([pd[~at_origin], 1.0 / zu, zF])
+    inv_p = np.concatenate([za, np.zeros(preview + m_u - n_origin), pF])
     inv_k = float(np.real(norm)) / kd * kF
     # prefilter = G_d * inverse = F_d z^-(r + 2 m_u) prod (z - c)(1 - c z)/(1 - c)^2
     pre_z = np.concatenate([zu, 1.0 / zu, zF])
@@ -389,7 +398,9 @@ def design_feedforward(
                 f"no pre-filter corner below fs/4 gives an F exact at {reference_hz} Hz and "
                 f"{harmonics} harmonics with a gain ≤ {MAX_EXACT_PEAK} elsewhere"
             )
-        d = feedforward_design(model.G(), fs, prefilter_hz=corner)
+        d = feedforward_design(
+            model.G(), fs, prefilter_hz=corner, delay=getattr(model, "delay", 0.0)
+        )
         e = exact_at_reference(d, float(reference_hz), harmonics=harmonics)
     return e
 
@@ -400,13 +411,17 @@ MAX_EXACT_PEAK = 1.5
 
 def _design_feedforward(model, fs, prefilter_hz, reference_hz) -> FeedforwardDesign:
     if prefilter_hz is not None:
-        d = feedforward_design(model.G(), fs, prefilter_hz=float(prefilter_hz))
+        d = feedforward_design(
+            model.G(), fs, prefilter_hz=float(prefilter_hz), delay=getattr(model, "delay", 0.0)
+        )
         if reference_hz is not None:
             check_prefilter_gain(d.prefilter_sos, fs, reference_hz, d.prefilter_hz)
         return d
     corner = choose_prefilter_hz(reference_hz)
     while True:
-        d = feedforward_design(model.G(), fs, prefilter_hz=corner)
+        d = feedforward_design(
+            model.G(), fs, prefilter_hz=corner, delay=getattr(model, "delay", 0.0)
+        )
         if reference_hz is None:
             return d
         g = float(np.abs(sos_frequency_response(d.prefilter_sos, np.array([reference_hz]), fs))[0])

@@ -96,14 +96,18 @@ def ss_eval(A, B, C, D, x: complex) -> complex:
     return complex(C[0] @ v + D[0, 0])
 
 
-def ss_zeros(A, B, C, D, *, relative_degree_one: bool = False) -> np.ndarray:
+def ss_zeros(
+    A, B, C, D, *, relative_degree_one: bool = False, count: int | None = None
+) -> np.ndarray:
     """Finite transmission zeros of a SISO (A, B, C, D): generalised eigenvalues of the
     system pencil ([A B; C D], diag(I, 0)) by QZ.
 
     With ``relative_degree_one`` (D = 0, C B != 0 however small, as for the delta-operator
     ZOH model) there are exactly n - 1 finite zeros and the n - 1 smallest eigenvalues are
     taken; rank-revealing reductions (slycot's AB08ND) drop the large sampling zeros there
-    because C B shrinks like T^(r-1). Otherwise eigenvalues with |beta| ~ 0 are infinite.
+    because C B shrinks like T^(r-1). ``count``: the number of finite zeros when it is known
+    (n for D != 0 however small); the ``count`` smallest eigenvalues are taken. Otherwise
+    eigenvalues with |beta| ~ 0 are infinite.
     """
     n = A.shape[0]
     if n == 0:
@@ -114,11 +118,14 @@ def ss_zeros(A, B, C, D, *, relative_degree_one: bool = False) -> np.ndarray:
     alpha, beta = scipy.linalg.eig(L, M, right=False, homogeneous_eigvals=True)
     with np.errstate(over="ignore", divide="ignore"):  # infinite eigenvalues have beta ~ 0
         mag = np.abs(alpha) / np.abs(beta)
-    if relative_degree_one and D[0, 0] == 0 and (C @ B)[0, 0] != 0:
+    if count is not None:
+        keep = np.argsort(mag)[: int(count)]
+    elif relative_degree_one and D[0, 0] == 0 and (C @ B)[0, 0] != 0:
         keep = np.argsort(mag)[: n - 1]
     else:
         keep = np.flatnonzero(np.abs(beta) * 1e10 * (1.0 + np.linalg.norm(L, 1)) > np.abs(alpha))
-    return (alpha[keep] / beta[keep]).astype(complex)
+    with np.errstate(divide="ignore", invalid="ignore"):  # count may include an infinite one
+        return (alpha[keep] / beta[keep]).astype(complex)
 
 
 def zpk_eval(z, p, x: complex) -> complex:
