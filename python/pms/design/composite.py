@@ -87,11 +87,13 @@ class CompositeDesign:
         return bool(self.core.fault)
 
     def sensitivity(self, f_hz: Any) -> np.ndarray:
-        """|S(j2πf)| = |1/(1 + k_h G K)| of the design loop (1 where there is no feedback)."""
+        """|S(j2πf)| = |1/(1 + k_h G e^{−sτ} K)| of the design loop, the model's delay τ
+        included (1 where there is no feedback)."""
         f = np.atleast_1d(np.asarray(f_hz, dtype=float))
         if self.feedback_tf is None:
             return np.ones_like(f)
-        L = self.k_h * freqresp_hz(self.model.G(), f) * freqresp_hz(self.feedback_tf, f)
+        delay = np.exp(-2j * np.pi * f * getattr(self.model, "delay", 0.0))
+        L = self.k_h * freqresp_hz(self.model.G(), f) * delay * freqresp_hz(self.feedback_tf, f)
         return np.abs(1.0 / (1.0 + L))
 
     def prefilter_gain(self, f_hz: Any) -> np.ndarray:
