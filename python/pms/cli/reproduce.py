@@ -30,7 +30,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=None,
         metavar="NAME",
         help="a named member of pms.benches to run (repeatable; default: the paper bench "
-        "followed by narrow_density, delay_1, delay_2_mode)",
+        "followed by narrow_density, delay_1, delay_2_mode, two_modes_disturbed)",
     )
     p.add_argument("--out", default="pms-reproduce", help="output directory (default: %(default)s)")
     p.add_argument("--fs", type=float, default=20000.0, help="control rate in Hz (default: 20000)")
@@ -52,6 +52,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         type=float,
         default=1.0,
         help="scale every run's length (default: 1; e.g. 0.5 for a quick look)",
+    )
+    p.add_argument(
+        "--model-error",
+        action="store_true",
+        help="design every H∞ feedback against the identification's own error bound W_m "
+        "(a multiplicative uncertainty block beside the hysteresis sector)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument(
@@ -86,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
             duration_scale=args.duration_scale,
             progress=progress,
             jobs=args.jobs,
+            model_error=args.model_error,
         )
     except ValueError as exc:  # pms.errors derive from ValueError (identification included)
         print(f"pms reproduce: error: {type(exc).__name__}: {exc}", file=sys.stderr)

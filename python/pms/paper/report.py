@@ -303,6 +303,15 @@ def paper_comparison(report: Any) -> list[str]:
     return out
 
 
+def _proven(d: dict[str, Any]) -> str:
+    """'proven' / 'not proven (µ …)' / '—' for a feedback design's robust performance."""
+    p = d.get("robust_performance_proven")
+    if p is None:
+        return "—"
+    what = " (with W_m)" if d.get("model_error") else " (sector only)"
+    return ("proven" if p else "not proven") + what
+
+
 def report_markdown(report: Any) -> str:
     """report.md: the table, the designs' |S|, the eq. 27 check, the bench and the notes."""
     L: list[str] = ["# pms reproduce — paper §5.3 on a simulated bench", ""]
@@ -328,7 +337,9 @@ def report_markdown(report: Any) -> str:
                 _fmt(d.get("S_20Hz")),
                 _fmt(d.get("S_600Hz")),
                 _fmt(d.get("gamma")),
-                _fmt(d.get("mu_peak")),
+                _fmt(d.get("mu_check", d.get("mu_peak"))),
+                _proven(d),
+                _fmt(d.get("controller_states")),
                 _fmt(d.get("design_gm", d.get("gain_margin"))),
                 _fmt(d.get("design_pm", d.get("phase_margin_deg")), 1),
                 "—" if rs is None else _fmt(bool(rs)),
@@ -340,7 +351,9 @@ def report_markdown(report: Any) -> str:
             "abs S(20 Hz)",
             "abs S(600 Hz)",
             "γ",
-            "µ peak",
+            "µ (independent grid)",
+            "robust performance",
+            "K states",
             "gain margin",
             "phase margin (°)",
             "sampled loop stable over the hysteresis sector",
@@ -353,7 +366,10 @@ def report_markdown(report: Any) -> str:
             "|S| = |1/(1 + k_h G K)| on the design model. With the paper's weights |S| exceeds 1 near "
             "600 Hz, so that feedback amplifies the feed-forward error there; the reference-aware "
             "design (`composite_ref`) adds a resonant term at the reference frequency to the "
-            "sensitivity weight. Margins and µ are the synthesis' own (µ < 1: robust performance); the "
+            "sensitivity weight. µ is the robust-performance bound of the design's structure "
+            "(hysteresis sector, the identification's model error W_m when it is in the design, "
+            "performance) on a dense grid independent of the design grid: 'proven' when µ < 1 "
+            "there and the sampled loop is stable over the sector; margins are the synthesis' own; the "
             "last column checks the loop as it runs (ZOH plant, discretised K) for every static "
             "hysteresis gain in the sector [k_min, k_max] derived from the Preisach model."
         ),

@@ -86,10 +86,11 @@ class Report:
 
 def _design_model(
     bench: Any, fs: float, seed: int, identify: bool | None, say: Callable[[str], None]
-) -> tuple[Any, str, dict[str, Any] | None]:
-    """The model the controllers are designed on: identified from the bench, or nominal."""
+) -> tuple[Any, str, dict[str, Any] | None, Any]:
+    """The model the controllers are designed on: identified from the bench, or nominal; and
+    the identification (None without one)."""
     if identify is False:
-        return PMSModel.paper(), "nominal paper model (identification switched off)", None
+        return PMSModel.paper(), "nominal paper model (identification switched off)", None, None
     calls = [0]
 
     def run(u: np.ndarray) -> np.ndarray:
@@ -104,9 +105,9 @@ def _design_model(
     if hasattr(_identify, "identify"):
         ident = _identify.identify(run, fs, u_min=lo, u_max=hi)
         info = {"summary": ident.summary(), "model_error_nrmse": float(ident.model_error)}
-        return ident.model, "identified from the bench (pms.identify)", info
+        return ident.model, "identified from the bench (pms.identify)", info, ident
     model = _identify.identify_model(run, fs, u_min=lo, u_max=hi)
-    return model, "identified from the bench (pms.identify.identify_model)", None
+    return model, "identified from the bench (pms.identify.identify_model)", None, None
 
 
 def _bench_summary(bench: Any, perturbed: bool) -> dict[str, Any]:
@@ -153,9 +154,13 @@ def reproduce(
     figures: bool = True,
     progress: Callable[[str], None] | None = None,
     synthesis_options: dict[str, Any] | None = None,
+    model_error: bool = False,
 ) -> Report:
     """Run the paper's experiments on ``bench`` (default: ``default_bench()``).
 
+    model_error: design every H∞ feedback against the identification's own error bound W_m
+        as a multiplicative uncertainty block (besides the hysteresis sector); the report
+        then says whether robust performance is proven with it.
     identify: True or None (default) — design on ``identify_model`` of the bench; False —
         design on the nominal paper model.
     method: the feedback synthesis ("dk" = D-K iteration, the paper; "mixsyn" = one H∞
@@ -172,8 +177,11 @@ def reproduce(
     perturbed = bench is None or getattr(bench, "name", None) == "paper_like"
     if bench is None:
         bench = default_bench()
-    model, model_note, ident_info = _design_model(bench, fs, seed, identify, say)
+    model, model_note, ident_info, ident = _design_model(bench, fs, seed, identify, say)
     syn_opts = dict(synthesis_options or {})
+    if model_error and ident is not None and getattr(ident, "W_m", None) is not None:
+        # the identification's bound on its own linear-part error goes into the structure
+        syn_opts.setdefault("model_error", ident.W_m)
 
     # One synthesis per distinct weight set, shared by every controller that uses it.
     feedback_cache: dict[float | None, Any] = {}
@@ -354,6 +362,11 @@ def _feedback_summary(ctrl: CompositeDesign) -> dict[str, Any]:
         "kd",
         "gain_margin",
         "phase_margin_deg",
+        "mu_check",
+        "robust_performance_proven",
+        "controller_states",
+        "model_error",
+        "proof_notes",
     ):
         if key in ctrl.info:
             out[key] = ctrl.info[key]
@@ -545,6 +558,7 @@ def reproduce_family(
     progress: Callable[[str], None] | None = None,
     synthesis_options: dict[str, Any] | None = None,
     jobs: int = 1,
+    model_error: bool = False,
 ) -> FamilyReport:
     """:func:`reproduce` on each named bench of ``pms.benches.named()`` (default
     :data:`DEFAULT_FAMILY`), identification from each bench's own recording included.
@@ -557,6 +571,7 @@ def reproduce_family(
     iteration (the paper's) on the paper bench and one H∞ mixed-sensitivity solve on the family
     members, which keeps the whole run within about three minutes on two cores (each bench's
     report says which it used).
+    model_error: as for :func:`reproduce` (each bench's identified W_m in its designs).
     jobs: benches run in that many worker processes at once (1: in this process). With
     jobs > 1 the workers print their progress to stderr themselves (``progress`` is called
     when each bench is done).
@@ -584,6 +599,7 @@ def reproduce_family(
             "duration_scale": duration_scale,
             "figures": figures and i == 0,
             "synthesis_options": synthesis_options,
+            "model_error": model_error,
         }
 
     reports: dict[str, Report] = {}
