@@ -19,18 +19,22 @@ trial (zero-padded, so the filters are non-causal with the trial as preview):
   band) L is capped: |Q·L| ≤ ``max_inverse_gain`` (3): nothing there to follow, and a
   command with content there costs volts through Ĝ⁻¹.
 - **Convergence condition** (monotone in the 2-norm of the correction error, for every
-  closed loop in the uncertainty set): the true loop is T = T̂·(1 + Δ_cl),
+  closed loop in the uncertainty set): the true loop is T = T̂·(1 + Δ_cl) with
 
-      |Δ_cl| ≤ W_cl = max_k [ |T_k/T̂ − 1| + |T_k/T̂|·|S_k|·W / (1 − |T₀,k|·W) ]
+      |Δ_cl| ≤ W_cl = max |T/T̂ − 1| over G = Ĝ(1 + Δ_m), |Δ_m| ≤ |W_m|,
+                       Γ∘Γ̂⁻¹ = 1 + Δ_h, |Δ_h| ≤ δ_h, and the loop gain k in the sector
 
-  over the feedback's loop gains k in the design's hysteresis sector [k_min, k_max] (outer
-  feedback meets Γ's local slope; S_k, T₀,k = 1 − S_k its sensitivities, T_k its closed loop),
-  with W = (1 + δ_h)(1 + |W_m|) − 1: W_m the multiplicative error of the linear part, δ_h the
-  hysteresis-inverse mismatch (``hysteresis_error``, 0.3). Then Q(1 − γ₀LT) = Q(1 −
+  (:func:`closed_loop_uncertainty`: outer variant T = z^p [P(1+Δ_m)(1+Δ_h)·FF +
+  L_k(1+Δ_m)·F] / (1 + L_k(1+Δ_m)), so δ_h acts on the feed-forward path only and the loop's
+  gain uncertainty is the sector; with P·FF = F the sector alone gives Δ_cl = 0, and
+  Δ_cl = [(1+Δ_m)(1+Δ_h) − 1]·S_true). W_m is the multiplicative error of the linear part,
+  δ_h the hysteresis-inverse mismatch (``hysteresis_error``, 0.3). Then Q(1 − γ₀LT) = Q(1 −
   γ₀(1 + Δ_cl)) and we check
 
       ρ = sup_ω |Q(ω)| · (|1 − γ₀| + γ₀·W_cl(ω)) ≤ rho_max (0.5) < 1.
 
+  (Before, δ_h was put into the loop as well, 1 − |T₀|·W in the denominator: that made W_cl
+  10-17 where |S| peaks, 300-700 Hz, and forced Q = 0 there.)
 - **Q**: zero-phase, applied as a real spectral weight: the largest |Q| ≤ 1 meeting the
   condition at every frequency, Q = min(1, rho_max / (|1 − γ₀| + γ₀ W_cl)), smoothed by a
   running minimum then a running mean over ``smooth_hz`` (5 Hz; both keep it under the bound),
@@ -111,12 +115,9 @@ def _filter_response(filt: Any, f_hz: np.ndarray, fs: float) -> np.ndarray:
     return _ss_response(A, B, C, D, np.exp(2j * np.pi * f_hz / fs))
 
 
-def design_loop_response(
-    design: Any, f_hz: Any, model: Any = None, loop_scale: float = 1.0
-) -> dict[str, np.ndarray]:
-    """T̂ (r_cmd → y, preview included), S and T₀ of ``design``'s controller on ``model`` (a
-    ``PMSModel``, default the design's own) at f_hz, linearised with Γ∘Γ̂⁻¹ = 1."""
-    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+def _loop_parts(design: Any, f: np.ndarray, model: Any = None) -> dict[str, Any]:
+    """The pieces of the design's loop at f: P (ZOH model), F, FF (what Γ̂⁻¹ is fed per µm of
+    r_cmd), L0 (the loop at the design's gain), z^p."""
     fs = float(design.fs)
     z = np.exp(2j * np.pi * f / fs)
     model = design.model if model is None else model
@@ -134,12 +135,89 @@ def design_loop_response(
         K = _filter_response(design.feedback, f, fs)
         # inner: K (µm) passes Γ̂⁻¹ then Γ (gain 1); outer / feedback only: K (V) meets Γ (k_h)
         L0 = P * K if design.variant == "inner" else float(design.k_h) * P * K
-        L0 = loop_scale * L0
     else:
         L0 = np.zeros_like(F)
+    return {"P": P, "F": F, "FF": FF, "L0": L0, "zp": z ** int(design.preview)}
+
+
+def design_loop_response(
+    design: Any, f_hz: Any, model: Any = None, loop_scale: float = 1.0
+) -> dict[str, np.ndarray]:
+    """T̂ (r_cmd → y, preview included), S and T₀ of ``design``'s controller on ``model`` (a
+    ``PMSModel``, default the design's own) at f_hz, linearised with Γ∘Γ̂⁻¹ = 1."""
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    p = _loop_parts(design, f, model)
+    L0 = loop_scale * p["L0"]
     S = 1.0 / (1.0 + L0)
-    T = z ** int(design.preview) * (P * FF + L0 * F) * S
+    T = p["zp"] * (p["P"] * p["FF"] + L0 * p["F"]) * S
     return {"f": f, "T": T, "S": S, "T0": 1.0 - S}
+
+
+def closed_loop_uncertainty(
+    design: Any,
+    f_hz: Any,
+    w_m: np.ndarray,
+    *,
+    model: Any = None,
+    hysteresis_error: float = 0.3,
+    phases: int = 16,
+) -> dict[str, np.ndarray]:
+    """W_cl(f) = max |T/T̂ − 1| over the uncertainty set, and the parts it comes from.
+
+    The true loop (r_cmd → y) with G = Ĝ(1 + Δ_m), |Δ_m| ≤ |W_m|, and Γ∘Γ̂⁻¹ = 1 + Δ_h,
+    |Δ_h| ≤ δ_h (both complex discs: the hysteresis lags), the feedback meeting Γ's local
+    slope k in the design's sector (outer variant) or passing Γ̂⁻¹ and Γ (inner):
+
+        outer:  T = z^p [P(1+Δ_m)(1+Δ_h)·FF + L_k(1+Δ_m)·F] / (1 + L_k(1+Δ_m)),  L_k = k P K
+        inner:  T = z^p (1+Δ_m)(1+Δ_h)[P·FF + L0·F] / (1 + L0(1+Δ_m)(1+Δ_h))
+
+    δ_h acts on the feed-forward path (and, in the inner variant, on the loop), not on the outer
+    loop, whose gain uncertainty is the sector. T/T̂ − 1 is a linear-fractional map of each Δ,
+    so its largest modulus over a disc is on the disc's rim (evaluated on ``phases`` points);
+    where a loop 1 + L(1+Δ) can reach 0 inside the set, W_cl = inf (no robust stability, Q = 0).
+    Returns ``W_cl`` and, for the diagnosis, ``sector`` (Δ = 0: the sector alone), ``hyst``
+    (δ_h alone, the design's gain) and ``model`` (W_m alone, over the sector).
+    """
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    w_m = np.broadcast_to(np.asarray(w_m, dtype=float), f.shape)
+    p = _loop_parts(design, f, model)
+    P, F, FF, L0, zp = p["P"], p["F"], p["FF"], p["L0"], p["zp"]
+    T_hat = zp * (P * FF + L0 * F) / (1.0 + L0)
+    Tsafe = np.where(np.abs(T_hat) > 1e-300, T_hat, 1.0)
+    ring = np.exp(2j * np.pi * np.arange(phases) / phases)
+    inner = design.variant == "inner" and design.feedback is not None
+    scales = np.array([1.0]) if inner else _loop_scales(design, hysteresis_error)
+    dm = np.concatenate([[0.0], ring])[None, :, None] * w_m[:, None, None]  # (f, m, 1)
+    dh = np.concatenate([[0.0], ring])[None, None, :] * float(hysteresis_error)  # (1, 1, h)
+    worst = np.zeros(f.size)
+    parts = {"sector": np.zeros(f.size), "hyst": np.zeros(f.size), "model": np.zeros(f.size)}
+    unstable = np.zeros(f.size, dtype=bool)
+    for k in scales:
+        Lk = (k * L0)[:, None, None]
+        Pf, Ff, FFf = P[:, None, None], F[:, None, None], FF[:, None, None]
+        if inner:
+            g = (1 + dm) * (1 + dh)
+            den = 1 + Lk * g
+            num = g * (Pf * FFf + Lk * Ff)
+        else:
+            den = 1 + Lk * (1 + dm)
+            num = Pf * (1 + dm) * (1 + dh) * FFf + Lk * (1 + dm) * Ff
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = np.abs(zp[:, None, None] * num / den / Tsafe[:, None, None] - 1)
+        # robust stability of the loop: the rim of 1 + L(1 + Δ) must not wind round 0, i.e.
+        # |1 + L| > |L|·|W| (outer; for the inner loop with the product of both discs)
+        if design.feedback is not None:
+            rad = w_m if not inner else (1 + w_m) * (1 + hysteresis_error) - 1
+            Lk1 = k * L0
+            unstable |= np.abs(1 + Lk1) <= np.abs(Lk1) * rad * (1 + 1e-9)
+        d = np.where(np.isfinite(d), d, np.inf)
+        worst = np.maximum(worst, d.reshape(f.size, -1).max(axis=1))
+        parts["sector"] = np.maximum(parts["sector"], d[:, 0, 0])
+        parts["model"] = np.maximum(parts["model"], d[:, :, 0].max(axis=1))
+        if k == 1.0 or inner:
+            parts["hyst"] = np.maximum(parts["hyst"], d[:, 0, :].max(axis=1))
+    worst = np.where(unstable, np.inf, worst)
+    return {"f": f, "W_cl": worst, "T": T_hat, **parts}
 
 
 def default_model_error(f_hz: Any, *, at_one_hz: float = 1000.0) -> np.ndarray:
@@ -241,23 +319,22 @@ def learning_filter(
         pad = max(1024, min(int(n), 8192)) if pad is None else int(pad)
         n_fft = 1 << int(np.ceil(np.log2(n + pad)))
     f = np.fft.rfftfreq(n_fft, 1.0 / fs)
-    T = design_loop_response(design, f, model)["T"]
-    W = (1 + hysteresis_error) * (1 + _model_error_mag(model_error, f, model_error_hz)) - 1
-    W_cl = np.zeros(f.size)
-    for scale in _loop_scales(design, hysteresis_error):
-        rk = design_loop_response(design, f, model, scale)
-        Tsafe = np.where(np.abs(T) > 1e-300, T, 1.0)
-        ratio = np.abs(rk["T"] / Tsafe)
-        den = np.maximum(1.0 - np.abs(rk["T0"]) * W, 0.05)
-        Wk = np.abs(rk["T"] / Tsafe - 1) + ratio * np.abs(rk["S"]) * W / den
-        W_cl = np.maximum(W_cl, np.where(np.isfinite(Wk), Wk, 1e6))
+    unc = closed_loop_uncertainty(
+        design,
+        f,
+        _model_error_mag(model_error, f, model_error_hz),
+        model=model,
+        hysteresis_error=hysteresis_error,
+    )
+    T, W_cl = unc["T"], unc["W_cl"]
     Tmag = np.abs(T)
     L = np.where(Tmag > 1e-12, 1.0 / np.where(Tmag > 1e-12, T, 1.0), 0.0)
     # cap |L| where T̂ is small: beyond the loop's band there is nothing to follow
     cap = np.minimum(1.0, max_inverse_gain * Tmag)
 
     def rho_of(Q: np.ndarray) -> float:
-        return float(np.max(Q * (abs(1 - gain) + gain * W_cl)))
+        on = Q > 0  # Q = 0 where W_cl = inf (no robust stability there): nothing learned
+        return float(np.max(Q[on] * (abs(1 - gain) + gain * W_cl[on]), initial=0.0))
 
     if q_hz is None:
         # the largest zero-phase |Q| meeting the condition at every frequency, smoothed by a
@@ -265,7 +342,8 @@ def learning_filter(
         bound = np.minimum(1.0, rho_max / (abs(1 - gain) + gain * W_cl))
         if period is None:
             w = max(1, round(smooth_hz * n_fft / fs))
-            Q = _running_mean(_running_min(bound, w), w) * cap
+            Q = _running_mean(_running_min(bound, w), w)
+            Q = np.where(Q > 1e-9, Q, 0.0) * cap  # the mean's round-off where the bound is 0
         else:  # one condition per harmonic of the period: nothing in between to smooth
             Q = bound * cap
             if harmonic_hz is not None:
@@ -309,7 +387,7 @@ def _loop_scales(design: Any, hysteresis_error: float) -> np.ndarray:
     else:
         k_lo, k_hi = design.sector()
         lo, hi = k_lo / design.k_h, k_hi / design.k_h
-    return np.linspace(min(lo, 1.0), max(hi, 1.0), 7)
+    return np.unique(np.r_[np.linspace(min(lo, 1.0), max(hi, 1.0), 7), 1.0])
 
 
 def _running_min(x: np.ndarray, w: int) -> np.ndarray:
