@@ -268,6 +268,7 @@ class LearningFilter:
     rho: float
     rho_max: float
     period: int | None = None
+    shape: np.ndarray | None = None  # harmonics × low-pass × L cap: Q apart from the condition
 
     def condition(self) -> str:
         return (
@@ -299,7 +300,7 @@ def learning_filter(
     gain: float = 1.0,
     rho_max: float = 0.5,
     q_hz: float | None = None,
-    max_inverse_gain: float = 3.0,
+    max_inverse_gain: float | None = None,
     smooth_hz: float = 5.0,
     lowpass_hz: float | None = 2500.0,
     period: float | None = None,
@@ -327,6 +328,10 @@ def learning_filter(
         hysteresis_error=hysteresis_error,
     )
     T, W_cl = unc["T"], unc["W_cl"]
+    if max_inverse_gain is None:
+        # periodic: the target's own harmonics, so follow F r where F rolls off (≤ 10× |T̂|);
+        # trial form: the whole band, where |T̂| is small there is mostly noise to learn
+        max_inverse_gain = 10.0 if period is not None else 3.0
     Tmag = np.abs(T)
     L = np.where(Tmag > 1e-12, 1.0 / np.where(Tmag > 1e-12, T, 1.0), 0.0)
     # cap |L| where T̂ is small: beyond the loop's band there is nothing to follow
@@ -351,11 +356,17 @@ def learning_filter(
                 # no reference content, and a command there changes the reversals of Γ̂⁻¹
                 h = f / float(harmonic_hz)
                 Q = Q * (np.abs(h - np.round(h)) < 1e-6)
+        shape = cap.copy()
+        if period is not None and harmonic_hz is not None:
+            h = f / float(harmonic_hz)
+            shape = shape * (np.abs(h - np.round(h)) < 1e-6)
         if lowpass_hz is not None:
-            Q = Q / np.sqrt(1.0 + (f / float(lowpass_hz)) ** 8)
+            lp = 1.0 / np.sqrt(1.0 + (f / float(lowpass_hz)) ** 8)
+            Q, shape = Q * lp, shape * lp
         q_hz = float(f[np.argmax(Q < 0.5)]) if np.any(Q < 0.5) else float(f[-1])
     else:
         Q = cap / np.sqrt(1.0 + (f / float(q_hz)) ** 8)
+        shape = Q.copy()
     return LearningFilter(
         n=int(n),
         n_fft=n_fft,
@@ -370,6 +381,7 @@ def learning_filter(
         rho=rho_of(Q),
         rho_max=float(rho_max),
         period=None if period is None else int(period),
+        shape=shape,
     )
 
 
@@ -447,6 +459,11 @@ class IterativeLearning:
         scored: slice | None = None,
         learn_window: tuple[float, float, float, float] | None = None,
         keep_history: bool = True,
+        measured: bool = True,
+        probe: float = 0.25,
+        confidence: float = 3.0,
+        guard: float = 1.3,
+        trial_residual: bool = True,
         **filter_options: Any,
     ) -> None:
         self.r = _signal(r, "r")
@@ -498,6 +515,32 @@ class IterativeLearning:
                 )
             self._periods = slice(k0, k1)
             self._c_period = np.zeros(P)
+            nb = P // 2 + 1
+            self._est = {"Sxy": np.zeros(nb, complex), "Sxx": np.zeros(nb), "prev": None}
+            if (k1 - k0) // P < 2:
+                measured = False  # one period: no spread to weigh the estimates with
+        for name, v, lo_, hi_ in (
+            ("probe", probe, 0.0, 1.0),
+            ("confidence", confidence, 1.0, 100.0),
+            ("guard", guard, 1.0, 10.0),
+        ):
+            if not (np.isfinite(v) and lo_ <= v <= hi_):
+                raise InvalidArgument(f"{name} must lie in [{lo_}, {hi_}], got {v}")
+        self.measured = bool(measured) and P is not None
+        self.probe, self.confidence, self.guard = float(probe), float(confidence), float(guard)
+        self._scale = 1.0  # the guard halves the learning gain when a trial gets worse
+        self._best: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.estimate: np.ndarray | None = None  # Ĥ at the period's bins (measured form)
+        # what repeats from trial to trial but not from period to period (an output
+        # disturbance, the start-up): learned in the trial form on the rest of the error
+        self._trial_filter = None
+        self._c_trial = np.zeros(n)
+        if P is not None and trial_residual:
+            opts = {k: v for k, v in filter_options.items() if k not in ("period", "harmonic_hz")}
+            self._trial_filter = learning_filter(
+                design, n, model_error=model_error, gain=gain, **opts
+            )
+        self.q_used: np.ndarray | None = None
         self.correction = np.zeros(n)
         self.history: list[TrialRecord] = []
         self.rms: list[float] = []
@@ -521,6 +564,73 @@ class IterativeLearning:
         y = _signal(y, "y", self.r.size)
         return float(np.sqrt(np.mean((self.target - y)[self.scored] ** 2)))
 
+    def _measured_step(self, e: np.ndarray, rms: float, j: int, g: float, c_trial: np.ndarray):
+        """One periodic update with the trial-to-trial response measured at the period's bins.
+
+        E (the period-averaged error spectrum) and its variance v (the spread over the window's
+        periods / their number) per bin; between consecutive trials ΔE = −H·ΔC, so the weighted
+        least-squares estimate with the model as prior (weight 1/(|T̂|·W_cl)²) is
+
+            Ĥ = (Σ conj(ΔC)(−ΔE)/v_Δ + w_p·T̂) / (Σ |ΔC|²/v_Δ + w_p),  σ_H² = 1/(Σ|ΔC|²/v_Δ + w_p)
+
+        L = 1/Ĥ, and the condition checked per bin is |Q|(|1 − γ₀| + γ₀·δ) ≤ rho_max with
+        δ = min(W_cl, confidence·σ_H/|Ĥ|): the model's bound until the trials measure H better.
+        A bin never excited gets Q ≥ ``probe`` (one cautious step, then measured). Guard: a
+        trial more than ``guard`` × the best so far (after the third) returns to the best
+        command and halves the gain. Returns the new period, the estimator state and the rest.
+        """
+        lf, P = self.filter, int(self.filter.period)
+        per = e[self._periods].reshape(-1, P)
+        E_all = np.fft.rfft(per, axis=1)
+        E = E_all.mean(axis=0)
+        v = np.maximum(E_all.var(axis=0, ddof=1).real / per.shape[0], 1e-30)
+        C = np.fft.rfft(self._c_period)
+        st = self._est
+        Sxy, Sxx = st["Sxy"].copy(), st["Sxx"].copy()
+        if st["prev"] is not None:
+            C0, E0, v0 = st["prev"]
+            dC, dE = C - C0, E - E0
+            Sxy += np.conj(dC) * (-dE) / (v + v0)
+            Sxx += np.abs(dC) ** 2 / (v + v0)
+        T = lf.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w_p = np.where(np.isfinite(lf.W_cl), 1.0 / (np.abs(T) * lf.W_cl) ** 2, 0.0)
+        w_p = np.minimum(np.nan_to_num(w_p, nan=0.0, posinf=1e30), 1e30)
+        den = Sxx + w_p
+        H = np.where(den > 0, (Sxy + w_p * T) / np.where(den > 0, den, 1.0), T)
+        # an estimate outside the model's set |H/T̂ − 1| ≤ W_cl (the response is not linear
+        # there, e.g. u saturating) is brought back to the set's edge
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dev = H / np.where(np.abs(T) > 1e-12, T, 1.0) - 1
+            shrink = np.minimum(1.0, lf.W_cl / np.abs(dev))
+        H = np.where(np.isfinite(shrink) & (np.abs(T) > 1e-12), T * (1 + dev * shrink), H)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = self.confidence / np.sqrt(den) / np.abs(H)
+        delta = np.minimum(lf.W_cl, np.where(np.isfinite(rel), rel, np.inf))
+        g0 = lf.gain * self._scale
+        with np.errstate(divide="ignore"):
+            Qb = np.minimum(1.0, lf.rho_max / (abs(1 - g0) + g0 * delta))
+        shape = lf.shape if lf.shape is not None else np.ones_like(Qb)
+        Q = Qb * shape
+        fresh = (Sxx == 0) & (shape > 0)
+        Q = np.where(fresh, np.maximum(Q, self.probe * shape), Q)
+        Hs = np.where(np.abs(H) > 1e-12, H, 1.0)
+        L = np.where(np.abs(H) > 1e-12, 1.0 / Hs, 0.0)
+        scale, best = self._scale, self._best
+        base = self._c_period
+        g0 = lf.gain * scale
+        if best is None or rms < best[0]:
+            best = (rms, self._c_period.copy(), c_trial.copy())
+        elif j >= 1 and rms > self.guard * best[0]:
+            # the last step made it worse: back to the best command, half the gain (this
+            # trial's measurement still goes into the estimate)
+            scale = 0.5 * scale
+            est = {"Sxy": Sxy, "Sxx": Sxx, "prev": (C, E, v)}
+            return best[1].copy(), est, (H, Q, scale, best, True)
+        c_period = (1 - g) * base + g * np.fft.irfft(Q * (C + g0 * L * E), P)
+        est = {"Sxy": Sxy, "Sxx": Sxx, "prev": (C, E, v)}
+        return c_period, est, (H, Q, scale, best, False)
+
     def update(self, y_measured: Any) -> float:
         """Learn from the trial that ran ``self.command`` and measured y; returns its RMS."""
         y = _signal(y_measured, "the trial's output", self.r.size)
@@ -539,10 +649,28 @@ class IterativeLearning:
             # average the error over the whole periods of the learning window (the LVDT noise
             # averages out), learn one period, repeat it over the trial (tapered in at the start)
             e_avg = e[self._periods].reshape(-1, P).mean(axis=0)
-            c_period = (1 - g) * self._c_period + g * self.filter.apply_period(
-                self._c_period, e_avg, g0
-            )
+            reverted, c_trial = False, self._c_trial
+            if not self.measured:
+                c_period = (1 - g) * self._c_period + g * self.filter.apply_period(
+                    self._c_period, e_avg, g0
+                )
+            else:
+                c_period, est, extra = self._measured_step(e, rms, j, g, self._c_trial)
+                reverted = extra[4]
             c_new = self.ramp_in * np.resize(c_period, self.r.size)
+            if self._trial_filter is not None:
+                if reverted:
+                    c_trial = extra[3][2].copy()
+                else:
+                    e_res = self.window * (e - self.ramp_in * np.resize(e_avg, self.r.size))
+                    g1 = g0 * (self._scale if self.measured else 1.0)
+                    # no period to average the noise over: a running mean over the trials
+                    # from the first (a = 1/(j + 1)), so the noise is never learned in full
+                    a = 1.0 / (j + 1)
+                    c_trial = (1 - a) * self._c_trial + a * self._trial_filter.apply(
+                        self._c_trial, e_res, g1
+                    )
+                c_new = c_new + c_trial
         c_new = np.clip(self.r + c_new, *self.travel) - self.r
         if not np.all(np.isfinite(c_new)):  # pragma: no cover - guarded by the checks above
             raise InvalidArgument("the update produced non-finite values")
@@ -550,6 +678,11 @@ class IterativeLearning:
         self.correction = c_new
         if c_period is not None:
             self._c_period = c_period
+        if P is not None:
+            self._c_trial = c_trial
+        if self.measured:
+            self._est = est
+            self.estimate, self.q_used, self._scale, self._best = extra[:4]
         self.rms.append(rms)
         if self.keep_history:
             self.history.append(TrialRecord(cmd, y, e, rms, g))
@@ -558,8 +691,10 @@ class IterativeLearning:
 
 @dataclass
 class LearningResult:
-    """What :func:`learn` found: the correction (µm, r + correction is the learned command),
-    RMS of target − y_measured per trial (the first unlearned), the filter and history."""
+    """What :func:`learn` found: the correction (µm, r + correction is the learned command:
+    the command of the trial that measured the lowest RMS), RMS of target − y_measured per
+    trial (the first unlearned), the filter and history; ``learner.command`` is the next
+    command the learner would try."""
 
     correction: np.ndarray
     command: np.ndarray
@@ -617,20 +752,24 @@ def learn(
         raise InvalidArgument(f"iterations must be ≥ 1, got {iterations}")
     ilc = IterativeLearning(design, r, target=target, model_error=model_error, **options)
     converged = False
+    best_rms, best_cmd = np.inf, ilc.command.copy()
     for j in range(iterations):
-        y = trial(ilc.command.copy())
+        cmd = ilc.command.copy()
+        y = trial(cmd.copy())
         try:
             rms = ilc.update(y)
         except InvalidArgument as exc:
             raise InvalidArgument(f"trial {j + 1}: {exc}") from exc
+        if rms < best_rms:  # the result is the command of the best measured trial
+            best_rms, best_cmd = rms, cmd
         if tol is not None and rms <= tol:
             converged = True
             break
     if not converged and ilc.trials >= 2:
         converged = abs(ilc.rms[-1] - ilc.rms[-2]) <= 0.05 * ilc.rms[-2]
     return LearningResult(
-        correction=ilc.correction.copy(),
-        command=ilc.command,
+        correction=best_cmd - ilc.r,
+        command=best_cmd,
         rms=list(ilc.rms),
         trials=ilc.trials,
         converged=bool(converged),

@@ -133,7 +133,10 @@ def _one(
     t0 = time.perf_counter()
     n_run = round(sc.duration_s * fs)
     r = np.asarray(sc.signal(np.arange(n_run + REFERENCE_TAIL) / fs), dtype=float)
-    target = _target(design, r, sc.smooth)
+    # the loop clamps a reference outside the design's travel (e.g. the sine's lead-in from 0 µm
+    # below an identified travel starting at 0.05 µm): learn and score what it can follow
+    r = np.clip(r, *design.travel)
+    target = np.clip(_target(design, r, sc.smooth), *design.travel)
     period = scenario_period(fs, sc.reference_hz)
     if 2 * period > n_run // 2:  # too few periods for the periodic form: learn the trial
         period = None
