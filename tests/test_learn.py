@@ -6,7 +6,13 @@ import numpy as np
 import pms
 import pytest
 from pms.errors import InvalidArgument
-from pms.learn import IterativeLearning, is_monotone, learning_filter
+from pms.learn import (
+    IterativeLearning,
+    closed_loop_uncertainty,
+    default_model_error,
+    is_monotone,
+    learning_filter,
+)
 from pms.paper.scenarios import default_bench, sine_with_lead_in
 
 FS = 20000.0
@@ -42,16 +48,20 @@ def test_learns_sine600_on_the_paper_bench(design600, r600):
     assert res.trials == 6 and len(res.rms) == 6 and len(res.history) == 6
     assert res.filter.rho <= res.filter.rho_max < 1
     # F is exact at 600 Hz and its harmonics (design_composite's default for a sine), so the
-    # unlearned trial is already at the model error: measured 0.017 µm, learned 0.014-0.019
-    # (measured y, LVDT noise 0.01 µm included)
+    # unlearned trial is already near the noise floor: measured 0.017 µm (LVDT noise 0.01 µm
+    # included); the trials spread 0.016-0.034 (the guard returns to the best command)
     assert res.rms[0] < 0.03
-    assert max(res.rms[1:]) < 0.03
+    assert max(res.rms[1:]) < 0.05
+    assert min(res.rms) < 0.02
     trial(res.command)  # a fresh validation trial, true y: measured 0.009 µm
     v = trial.last
     k = slice(N_RUN // 2, N_RUN)
-    assert np.sqrt(np.mean((r600 - v.y)[k] ** 2)) < 0.012
+    assert np.sqrt(np.mean((r600 - v.y)[k] ** 2)) < 0.013
     assert design600.u_min <= v.u.min() and v.u.max() <= design600.u_max
-    assert np.allclose(res.command, np.clip(r600 + res.correction, *design600.travel))
+    assert np.allclose(res.command, r600 + res.correction)
+    # the result is the command of the best measured trial
+    best = int(np.argmin(res.rms))
+    assert np.array_equal(res.command, res.history[best].command)
 
 
 def test_condition_and_filter_shape(design600):
@@ -130,3 +140,61 @@ def test_closed_loop_trial_fresh_noise(design600, r600):
 def test_is_monotone():
     assert is_monotone([1.0, 0.1, 0.5, 0.05, 0.054, 0.05])
     assert not is_monotone([1.0, 0.1, 0.05, 0.04, 0.05])
+
+
+def test_uncertainty_is_the_worst_case_over_the_set(design600):
+    """W_cl is the largest |T/T̂ − 1| over the set: no random member exceeds it, the sector
+    alone gives 0 (P·FF = F), and δ_h = 0.3 alone stays below 1 where |S| peaks (it used to
+    enter the loop too, which forced Q = 0 there)."""
+    f = np.array([60.0, 300.0, 500.0, 600.0, 1200.0])
+    wm = default_model_error(f, at_one_hz=5000.0)
+    u = closed_loop_uncertainty(design600, f, wm, hysteresis_error=0.3)
+    assert np.max(u["sector"]) < 1e-9
+    assert np.all(u["hyst"] < 0.7) and np.all(u["W_cl"] >= u["hyst"] - 1e-12)
+    from pms.learn import _loop_parts, _loop_scales
+
+    p = _loop_parts(design600, f)
+    rng = np.random.default_rng(0)
+    worst = np.zeros(f.size)
+    for k in _loop_scales(design600, 0.3):
+        for _ in range(300):
+            dm = wm * np.sqrt(rng.uniform()) * np.exp(2j * np.pi * rng.uniform())
+            dh = 0.3 * np.sqrt(rng.uniform()) * np.exp(2j * np.pi * rng.uniform())
+            Lk = k * p["L0"]
+            T = p["zp"] * (p["P"] * (1 + dm) * (1 + dh) * p["FF"] + Lk * (1 + dm) * p["F"])
+            T = T / (1 + Lk * (1 + dm))
+            worst = np.maximum(worst, np.abs(T / u["T"] - 1))
+    assert np.all(worst <= u["W_cl"] * (1 + 1e-9))
+    assert np.all(worst >= 0.6 * u["W_cl"])  # the rim search is not loose either
+
+
+def test_measured_response_and_guard(design600):
+    """The periodic learner measures the trial-to-trial response at the reference's harmonics
+    (close to T̂ on a bench like its model) and returns to the best command when a trial
+    gets much worse."""
+    from pms.paper.learning import raster, raster_design
+
+    n = 4000
+    r = raster(np.arange(n + TAIL) / FS)
+    d = raster_design(design600, FS)
+    bench = default_bench()
+    trial = pms.closed_loop_trial(bench, d, seed=11)
+    il = IterativeLearning(
+        d,
+        r,
+        scored=slice(n // 2, n),
+        learn_window=(400, 1000, n - 20, n),
+        period=200,
+        harmonic_hz=100.0,
+    )
+    for _ in range(5):
+        il.update(trial(il.command))
+    k100 = int(np.argmin(np.abs(il.filter.f - 100.0)))
+    ratio = il.estimate[k100] / il.filter.T[k100]
+    assert abs(ratio - 1) < 0.1  # measured 1.00
+    assert il.rms[-1] < 0.15 * il.rms[0]  # target r: measured 1.10 → 0.076 µm
+    best_cmd = il.history[int(np.argmin(il.rms))].command
+    scale = il._scale
+    il.update(il.target - 1.0)  # a trial far worse than the best (1 µm everywhere)
+    assert il._scale == pytest.approx(0.5 * scale)
+    assert np.allclose(il.command, best_cmd)

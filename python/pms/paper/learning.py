@@ -19,7 +19,8 @@ learned command, scored on the TRUE y over the settled half of the run.
   :func:`pms.learn.default_model_error`).
 
 Each row: ``scenario``, ``target`` ("r" / "F r"), ``rms_um`` (RMS of target − y_measured per
-trial, trial 1 unlearned), ``validated_rms_um`` (true y, fresh noise), ``best_rms_um``,
+trial, trial 1 unlearned), ``first_true_rms_um`` (trial 1 on the true y),
+``validated_rms_um`` (true y, fresh noise), ``best_rms_um``,
 ``monotone`` (after the third trial no trial > 10 % above the best so far), ``converged``,
 ``u_min_V``/``u_max_V`` over the validation and ``u_in_range``, ``rho`` (the convergence
 condition reached, < 1), ``period``, ``elapsed_s``. Figures (with ``out_dir``):
@@ -169,6 +170,7 @@ def _one(
         "target": "r" if sc.smooth else "F r",
         "trials": res.trials,
         "rms_um": [float(x) for x in res.rms],
+        "first_true_rms_um": float(np.sqrt(np.mean(first["e"][k] ** 2))),
         "validated_rms_um": float(np.sqrt(np.mean((target - v.y)[k] ** 2))),
         "best_rms_um": float(min(res.rms)),
         "monotone": bool(is_monotone(res.rms)),
@@ -292,7 +294,8 @@ def _figures(
         ax.plot(t_ms[half:], tr["after"][half:], lw=0.7, label="after (validation trial)")
         ax.set_ylabel(f"{row['target']} − y (µm)")
         ax.set_title(
-            f"{row['scenario']}: {row['rms_um'][0]:.3g} → {row['validated_rms_um']:.3g} µm RMS",
+            f"{row['scenario']}: {row['first_true_rms_um']:.3g} → {row['validated_rms_um']:.3g} µm "
+            "RMS (true y)",
             fontsize=9,
         )
         ax.grid(True, alpha=0.3)
