@@ -54,7 +54,28 @@ trial (zero-padded, so the filters are non-causal with the trial as preview):
 - **Periodic references** (``period`` = N samples, ``harmonic_hz``): the error is averaged over
   the whole periods of the learning window, one period of c is learned on the N-point grid of
   the period's harmonics (circular, exact for the periodic steady state; only the reference's
-  own harmonics when ``harmonic_hz`` is given) and repeated over the trial.
+  own harmonics when ``harmonic_hz`` is given) and repeated over the trial. There L may follow
+  F r where F rolls off: |Q·L| ≤ 10 (``max_inverse_gain``; 3 in the trial form).
+- **Measured response** (periodic, ``measured=True``): the trials measure the trial-to-trial
+  response H at each of the period's bins, ΔE = −H·ΔC between consecutive trials (E the
+  period-averaged error spectrum, its variance v from the spread over the window's periods).
+  Ĥ is the weighted least-squares estimate with the model as prior (T̂, weight
+  1/(|T̂|·W_cl)²), brought back to the model's set |Ĥ/T̂ − 1| ≤ W_cl where it leaves it (the
+  response is not linear there, e.g. u saturating). Then L = 1/Ĥ and the condition checked at
+  every bin is
+
+      |Q|·(|1 − γ₀| + γ₀·δ) ≤ rho_max,   δ = min(W_cl, confidence·σ_H/|Ĥ|)   (confidence 3)
+
+  with σ_H the estimate's standard error: the model's bound until the trials measure H better.
+  A bin never excited gets Q ≥ ``probe`` (0.25) once, to be measured. **Guard** on the
+  measured error: a trial more than ``guard`` (1.3) × the best so far returns to the best
+  command and halves the gain (after the first trial).
+- **Trial residual** (periodic, ``trial_residual=True``): what repeats from trial to trial but
+  not from period to period (an output disturbance, the start-up) is learned in the trial form
+  on e minus its period average, with a running mean over the trials (a = 1/(j + 1)) since no
+  period averages its noise.
+- ``learn`` returns the command of the trial that measured the lowest RMS (to be validated in
+  a fresh trial).
 
 Default model error (``model_error=None``): the bench family's worst case, written as a
 first-order multiplicative bound |W_m(jω)| = |(s/ω_c + 0.1)/(s/(2ω_c) + 1)|, 10 % at low

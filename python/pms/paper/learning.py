@@ -23,7 +23,7 @@ trial, trial 1 unlearned), ``first_true_rms_um`` (trial 1 on the true y),
 ``validated_rms_um`` (true y, fresh noise), ``best_rms_um``,
 ``monotone`` (after the third trial no trial > 10 % above the best so far), ``converged``,
 ``u_min_V``/``u_max_V`` over the validation and ``u_in_range``, ``rho`` (the convergence
-condition reached, < 1), ``period``, ``elapsed_s``. Figures (with ``out_dir``):
+condition reached, < 1), ``period``, ``elapsed_s`` (wall) and ``cpu_s`` (this process). Figures (with ``out_dir``):
 ``learning_convergence.png`` (RMS per trial, log scale, one line per scenario) and
 ``learning_errors.png`` (target − y before learning and after, per scenario).
 """
@@ -131,7 +131,7 @@ def _one(
     model_error: Any,
     options: Mapping[str, Any],
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     n_run = round(sc.duration_s * fs)
     r = np.asarray(sc.signal(np.arange(n_run + REFERENCE_TAIL) / fs), dtype=float)
     # the loop clamps a reference outside the design's travel (e.g. the sine's lead-in from 0 µm
@@ -181,6 +181,7 @@ def _one(
         "rho": float(res.filter.rho),
         "period": period,
         "elapsed_s": time.perf_counter() - t0,
+        "cpu_s": time.process_time() - c0,
     }
     traces = {"t": np.arange(n_run) / fs, "before": first["e"], "after": e_after}
     return row, traces
