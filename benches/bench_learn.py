@@ -102,6 +102,11 @@ def run_rc(design, bench, model, w_m, seed, periods=40):
     return per[k0 : k0 + periods], rc, float(res.u.min()), float(res.u.max())
 
 
+def spread(row) -> str:
+    x = row["repeat_rms_um"]
+    return f"{min(x):.4f}-{max(x):.4f}" if x else "-"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     default = ["paper", *[k for k in pms.benches.named() if k != "paper_like"]]
@@ -111,12 +116,13 @@ def main() -> None:
     ap.add_argument("--figures", type=Path, default=None, help="write each bench's figures here")
     ap.add_argument("--cache", type=Path, default=None, help="keep identified models here")
     ap.add_argument("--no-rc", action="store_true")
+    ap.add_argument("--repeat", type=int, default=5, help="rerun the learned command (spread)")
     a = ap.parse_args()
     if a.cache is not None:
         a.cache.mkdir(parents=True, exist_ok=True)
     print(
         f"{'bench':<20} {'scenario':<9} {'tgt':>3} {'trial 1':>7} {'valid':>7} {'mono':<5} "
-        f"{'u range':<13} {'cpu s':>5}  RMS per trial (µm, measured)"
+        f"{'u range':<13} {'cpu s':>5} {'rerun min-max':>13}  RMS per trial (µm, measured)"
     )
     rc_rows = []
     for i, name in enumerate(a.benches):
@@ -132,12 +138,13 @@ def main() -> None:
             model_error=w_m,
             out_dir=out,
             say=lambda m: None,
+            repeat=a.repeat,
         )
         for r in rows:
             print(
                 f"{name:<20} {r['scenario']:<9} {r['target']:>3} {r['first_true_rms_um']:7.4f} "
                 f"{r['validated_rms_um']:7.4f} {r['monotone']!s:<5} "
-                f"[{r['u_min_V']:5.1f},{r['u_max_V']:5.1f}] {r['cpu_s']:5.1f}  "
+                f"[{r['u_min_V']:5.1f},{r['u_max_V']:5.1f}] {r['cpu_s']:5.1f} {spread(r):>13}  "
                 + " ".join(f"{x:.3f}" for x in r["rms_um"])
             )
         if not a.no_rc:

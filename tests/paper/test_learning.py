@@ -24,7 +24,14 @@ def run(design600, tmp_path_factory):
     out = tmp_path_factory.mktemp("learning")
     said: list[str] = []
     rows, figures = learning_rows(
-        default_bench(), {"sine600": design600}, FS, trials=8, seed=3, out_dir=out, say=said.append
+        default_bench(),
+        {"sine600": design600},
+        FS,
+        trials=8,
+        seed=3,
+        out_dir=out,
+        say=said.append,
+        repeat=2,
     )
     return rows, figures, said
 
@@ -39,6 +46,7 @@ def test_rows_learn_the_sine_and_the_raster(run):
         assert r["u_in_range"] and r["u_min_V"] >= -20.0 and r["u_max_V"] <= 120.0
         assert 0 < r["rho"] < 1
         assert r["validated_rms_um"] < r["first_true_rms_um"]
+        assert len(r["repeat_rms_um"]) == 2 and min(r["repeat_rms_um"]) > 0
     assert (sine["target"], ras["target"]) == ("r", "F r")
     assert (sine["period"], ras["period"]) == (100, 200)
     # measured (seed 3): sine600 0.020 → 0.0088 µm, raster 0.14 → 0.0040 µm, true y, fresh noise
@@ -64,6 +72,8 @@ def test_bad_input(design600):
         learning_rows(bench, {"sine600": design600}, 10000.0, say=lambda m: None)
     with pytest.raises(InvalidArgument, match="trials"):
         learning_rows(bench, {"sine600": design600}, FS, trials=0, say=lambda m: None)
+    with pytest.raises(InvalidArgument, match="repeat"):
+        learning_rows(bench, {"sine600": design600}, FS, repeat=-1, say=lambda m: None)
     with pytest.raises(InvalidArgument, match="bench"):
         learning_rows(object(), {"sine600": design600}, FS, say=lambda m: None)
     with pytest.raises(InvalidArgument, match="non-empty"):

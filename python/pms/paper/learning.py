@@ -22,7 +22,8 @@ Each row: ``scenario``, ``target`` ("r" / "F r"), ``rms_um`` (RMS of target − 
 trial, trial 1 unlearned), ``first_true_rms_um`` (trial 1 on the true y),
 ``validated_rms_um`` (true y, fresh noise), ``best_rms_um``,
 ``monotone`` (after the third trial no trial > 10 % above the best so far), ``converged``,
-``u_min_V``/``u_max_V`` over the validation and ``u_in_range``, ``rho`` (the convergence
+``u_min_V``/``u_max_V`` over the validation and ``u_in_range``, ``repeat_rms_um`` (with
+``repeat``: the learned command run again, measured: the trial-to-trial spread), ``rho`` (the convergence
 condition reached, < 1), ``period``, ``elapsed_s`` (wall) and ``cpu_s`` (this process). Figures (with ``out_dir``):
 ``learning_convergence.png`` (RMS per trial, log scale, one line per scenario) and
 ``learning_errors.png`` (target − y before learning and after, per scenario).
@@ -130,6 +131,7 @@ def _one(
     model: Any,
     model_error: Any,
     options: Mapping[str, Any],
+    repeat: int,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     t0, c0 = time.perf_counter(), time.process_time()
     n_run = round(sc.duration_s * fs)
@@ -163,6 +165,12 @@ def _one(
     v = trial.last
     k = slice(n_run // 2, n_run)
     e_after = (target - v.y)[:n_run]
+    # the same command again (fresh noise each): how much a trial's measured RMS spreads when
+    # nothing is learned, the yardstick for the 10 % monotonicity criterion
+    again = []
+    for _ in range(int(repeat)):
+        y = trial(res.command)
+        again.append(float(np.sqrt(np.mean((target - y)[k] ** 2))))
     u_lo, u_hi = float(v.u.min()), float(v.u.max())
     row = {
         "scenario": sc.name,
@@ -179,6 +187,7 @@ def _one(
         "u_max_V": u_hi,
         "u_in_range": bool(design.u_min <= u_lo and u_hi <= design.u_max),
         "rho": float(res.filter.rho),
+        "repeat_rms_um": again,
         "period": period,
         "elapsed_s": time.perf_counter() - t0,
         "cpu_s": time.process_time() - c0,
@@ -200,11 +209,13 @@ def learning_rows(
     out_dir: str | Path | None = None,
     say: Callable[[str], None] = print,
     learn_options: Mapping[str, Any] | None = None,
+    repeat: int = 0,
 ) -> tuple[list[dict[str, Any]], list[Path]]:
     """ILC rows for each scenario in ``design_by_scenario`` (name → ``CompositeDesign``) and,
     with ``raster``, the 100 Hz raster (see the module doc). ``bench``: a ``PMSModel`` or a
     ``pms.benches.Bench`` (the trials' truth); ``model``: the learning model (default each
-    design's own); ``model_error``: its W_m. Returns the rows and the figures written."""
+    design's own); ``model_error``: its W_m; ``repeat``: run the learned command that many more
+    times (``repeat_rms_um``, measured). Returns the rows and the figures written."""
     if not hasattr(bench, "discrete_plant"):
         raise InvalidArgument(
             f"bench must be a PMSModel or a pms.benches.Bench, got {type(bench).__name__}"
@@ -220,6 +231,8 @@ def learning_rows(
             raise InvalidArgument(f"design for {name!r} must be a CompositeDesign at {fs:g} Hz")
     if int(trials) < 1:
         raise InvalidArgument(f"trials must be ≥ 1, got {trials}")
+    if int(repeat) < 0:
+        raise InvalidArgument(f"repeat must be ≥ 0, got {repeat}")
     todo = [(SCENARIOS.get(n, RASTER), d) for n, d in design_by_scenario.items()]
     if raster and RASTER.name not in design_by_scenario:
         base = design_by_scenario.get("square20", next(iter(design_by_scenario.values())))
@@ -238,6 +251,7 @@ def learning_rows(
             model,
             model_error,
             learn_options or {},
+            int(repeat),
         )
         rows.append(row)
         traces[sc.name] = tr
