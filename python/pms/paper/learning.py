@@ -276,6 +276,7 @@ def _figures(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     paths = [out / "learning_convergence.png", out / "learning_errors.png"]
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
@@ -291,6 +292,7 @@ def _figures(
             label=f"{row['scenario']} validated, true y: {row['validated_rms_um']:.3g} µm",
         )
     ax.set_xlabel("trial")
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.set_ylabel("RMS(target − y), settled half (µm)")
     ax.set_title("Iterative learning: RMS per trial")
     ax.grid(True, which="both", alpha=0.3)
