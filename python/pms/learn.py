@@ -45,7 +45,7 @@ trial (zero-padded, so the filters are non-causal with the trial as preview):
 - **Learning window**: the error is tapered in over 10 → 25 % of the trial (the start-up from
   rest: Γ̂⁻¹ leaving its reset memory, u saturating) and out over the last max(4·preview, 3 %)
   (where the preview runs out of reference); ``learn_window`` sets it.
-- **Gain**: γ₀ (default 1) scales L; a_j = 1 for the first ``warmup`` trials, then
+- **Gain**: γ₀ (default 1) scales L; a_j = 1 for the first ``warmup`` (8) trials, then
   warmup/(j + 1) (j from 0): a stochastic-approximation average, so that after the warm-up the
   correction is an average over trials and the LVDT noise in it falls like 1/√j instead of
   being learned anew in every trial. The relaxation form keeps the fixed point Q(c + γ₀Le) = c
@@ -476,7 +476,7 @@ class IterativeLearning:
         target: Any = None,
         model_error: Any = None,
         gain: float = 1.0,
-        warmup: int = 4,
+        warmup: int = 8,
         scored: slice | None = None,
         learn_window: tuple[float, float, float, float] | None = None,
         keep_history: bool = True,
@@ -762,7 +762,7 @@ def learn(
 
     Runs ``iterations`` trials (the first with r itself) and returns the correction learned from
     all of them; stops early once a trial's RMS is ≤ tol (µm) when tol is given. ``options``:
-    gain (γ₀, 1), warmup (4), scored (slice of r, default the second half), model_error_hz,
+    gain (γ₀, 1), warmup (8), scored (slice of r, default the second half), model_error_hz,
     hysteresis_error, rho_max, q_hz, max_inverse_gain (see :func:`learning_filter`).
     converged: the last two trials within 5 % (or tol reached).
     """

@@ -49,7 +49,7 @@ def test_rows_learn_the_sine_and_the_raster(run):
         assert len(r["repeat_rms_um"]) == 2 and min(r["repeat_rms_um"]) > 0
     assert (sine["target"], ras["target"]) == ("r", "F r")
     assert (sine["period"], ras["period"]) == (100, 200)
-    # measured (seed 3): sine600 0.020 → 0.0088 µm, raster 0.14 → 0.0040 µm, true y, fresh noise
+    # measured (seed 3): sine600 0.020 → 0.0090 µm, raster 0.14 → 0.0042 µm, true y, fresh noise
     assert sine["validated_rms_um"] < 0.015
     assert ras["first_true_rms_um"] > 0.1
     assert ras["validated_rms_um"] < 0.008
