@@ -19,18 +19,22 @@ trial (zero-padded, so the filters are non-causal with the trial as preview):
   band) L is capped: |Q·L| ≤ ``max_inverse_gain`` (3): nothing there to follow, and a
   command with content there costs volts through Ĝ⁻¹.
 - **Convergence condition** (monotone in the 2-norm of the correction error, for every
-  closed loop in the uncertainty set): the true loop is T = T̂·(1 + Δ_cl),
+  closed loop in the uncertainty set): the true loop is T = T̂·(1 + Δ_cl) with
 
-      |Δ_cl| ≤ W_cl = max_k [ |T_k/T̂ − 1| + |T_k/T̂|·|S_k|·W / (1 − |T₀,k|·W) ]
+      |Δ_cl| ≤ W_cl = max |T/T̂ − 1| over G = Ĝ(1 + Δ_m), |Δ_m| ≤ |W_m|,
+                       Γ∘Γ̂⁻¹ = 1 + Δ_h, |Δ_h| ≤ δ_h, and the loop gain k in the sector
 
-  over the feedback's loop gains k in the design's hysteresis sector [k_min, k_max] (outer
-  feedback meets Γ's local slope; S_k, T₀,k = 1 − S_k its sensitivities, T_k its closed loop),
-  with W = (1 + δ_h)(1 + |W_m|) − 1: W_m the multiplicative error of the linear part, δ_h the
-  hysteresis-inverse mismatch (``hysteresis_error``, 0.3). Then Q(1 − γ₀LT) = Q(1 −
+  (:func:`closed_loop_uncertainty`: outer variant T = z^p [P(1+Δ_m)(1+Δ_h)·FF +
+  L_k(1+Δ_m)·F] / (1 + L_k(1+Δ_m)), so δ_h acts on the feed-forward path only and the loop's
+  gain uncertainty is the sector; with P·FF = F the sector alone gives Δ_cl = 0, and
+  Δ_cl = [(1+Δ_m)(1+Δ_h) − 1]·S_true). W_m is the multiplicative error of the linear part,
+  δ_h the hysteresis-inverse mismatch (``hysteresis_error``, 0.3). Then Q(1 − γ₀LT) = Q(1 −
   γ₀(1 + Δ_cl)) and we check
 
       ρ = sup_ω |Q(ω)| · (|1 − γ₀| + γ₀·W_cl(ω)) ≤ rho_max (0.5) < 1.
 
+  (Before, δ_h was put into the loop as well, 1 − |T₀|·W in the denominator: that made W_cl
+  10-17 where |S| peaks, 300-700 Hz, and forced Q = 0 there.)
 - **Q**: zero-phase, applied as a real spectral weight: the largest |Q| ≤ 1 meeting the
   condition at every frequency, Q = min(1, rho_max / (|1 − γ₀| + γ₀ W_cl)), smoothed by a
   running minimum then a running mean over ``smooth_hz`` (5 Hz; both keep it under the bound),
@@ -41,7 +45,7 @@ trial (zero-padded, so the filters are non-causal with the trial as preview):
 - **Learning window**: the error is tapered in over 10 → 25 % of the trial (the start-up from
   rest: Γ̂⁻¹ leaving its reset memory, u saturating) and out over the last max(4·preview, 3 %)
   (where the preview runs out of reference); ``learn_window`` sets it.
-- **Gain**: γ₀ (default 1) scales L; a_j = 1 for the first ``warmup`` trials, then
+- **Gain**: γ₀ (default 1) scales L; a_j = 1 for the first ``warmup`` (8) trials, then
   warmup/(j + 1) (j from 0): a stochastic-approximation average, so that after the warm-up the
   correction is an average over trials and the LVDT noise in it falls like 1/√j instead of
   being learned anew in every trial. The relaxation form keeps the fixed point Q(c + γ₀Le) = c
@@ -50,7 +54,28 @@ trial (zero-padded, so the filters are non-causal with the trial as preview):
 - **Periodic references** (``period`` = N samples, ``harmonic_hz``): the error is averaged over
   the whole periods of the learning window, one period of c is learned on the N-point grid of
   the period's harmonics (circular, exact for the periodic steady state; only the reference's
-  own harmonics when ``harmonic_hz`` is given) and repeated over the trial.
+  own harmonics when ``harmonic_hz`` is given) and repeated over the trial. There L may follow
+  F r where F rolls off: |Q·L| ≤ 10 (``max_inverse_gain``; 3 in the trial form).
+- **Measured response** (periodic, ``measured=True``): the trials measure the trial-to-trial
+  response H at each of the period's bins, ΔE = −H·ΔC between consecutive trials (E the
+  period-averaged error spectrum, its variance v from the spread over the window's periods).
+  Ĥ is the weighted least-squares estimate with the model as prior (T̂, weight
+  1/(|T̂|·W_cl)²), brought back to the model's set |Ĥ/T̂ − 1| ≤ W_cl where it leaves it (the
+  response is not linear there, e.g. u saturating). Then L = 1/Ĥ and the condition checked at
+  every bin is
+
+      |Q|·(|1 − γ₀| + γ₀·δ) ≤ rho_max,   δ = min(W_cl, confidence·σ_H/|Ĥ|)   (confidence 3)
+
+  with σ_H the estimate's standard error: the model's bound until the trials measure H better.
+  A bin never excited gets Q ≥ ``probe`` (0.25) once, to be measured. **Guard** on the
+  measured error: a trial more than ``guard`` (1.3) × the best so far returns to the best
+  command and halves the gain (after the first trial).
+- **Trial residual** (periodic, ``trial_residual=True``): what repeats from trial to trial but
+  not from period to period (an output disturbance, the start-up) is learned in the trial form
+  on e minus its period average, with a running mean over the trials (a = 1/(j + 1)) since no
+  period averages its noise.
+- ``learn`` returns the command of the trial that measured the lowest RMS (to be validated in
+  a fresh trial).
 
 Default model error (``model_error=None``): the bench family's worst case, written as a
 first-order multiplicative bound |W_m(jω)| = |(s/ω_c + 0.1)/(s/(2ω_c) + 1)|, 10 % at low
@@ -111,12 +136,9 @@ def _filter_response(filt: Any, f_hz: np.ndarray, fs: float) -> np.ndarray:
     return _ss_response(A, B, C, D, np.exp(2j * np.pi * f_hz / fs))
 
 
-def design_loop_response(
-    design: Any, f_hz: Any, model: Any = None, loop_scale: float = 1.0
-) -> dict[str, np.ndarray]:
-    """T̂ (r_cmd → y, preview included), S and T₀ of ``design``'s controller on ``model`` (a
-    ``PMSModel``, default the design's own) at f_hz, linearised with Γ∘Γ̂⁻¹ = 1."""
-    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+def _loop_parts(design: Any, f: np.ndarray, model: Any = None) -> dict[str, Any]:
+    """The pieces of the design's loop at f: P (ZOH model), F, FF (what Γ̂⁻¹ is fed per µm of
+    r_cmd), L0 (the loop at the design's gain), z^p."""
     fs = float(design.fs)
     z = np.exp(2j * np.pi * f / fs)
     model = design.model if model is None else model
@@ -134,12 +156,89 @@ def design_loop_response(
         K = _filter_response(design.feedback, f, fs)
         # inner: K (µm) passes Γ̂⁻¹ then Γ (gain 1); outer / feedback only: K (V) meets Γ (k_h)
         L0 = P * K if design.variant == "inner" else float(design.k_h) * P * K
-        L0 = loop_scale * L0
     else:
         L0 = np.zeros_like(F)
+    return {"P": P, "F": F, "FF": FF, "L0": L0, "zp": z ** int(design.preview)}
+
+
+def design_loop_response(
+    design: Any, f_hz: Any, model: Any = None, loop_scale: float = 1.0
+) -> dict[str, np.ndarray]:
+    """T̂ (r_cmd → y, preview included), S and T₀ of ``design``'s controller on ``model`` (a
+    ``PMSModel``, default the design's own) at f_hz, linearised with Γ∘Γ̂⁻¹ = 1."""
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    p = _loop_parts(design, f, model)
+    L0 = loop_scale * p["L0"]
     S = 1.0 / (1.0 + L0)
-    T = z ** int(design.preview) * (P * FF + L0 * F) * S
+    T = p["zp"] * (p["P"] * p["FF"] + L0 * p["F"]) * S
     return {"f": f, "T": T, "S": S, "T0": 1.0 - S}
+
+
+def closed_loop_uncertainty(
+    design: Any,
+    f_hz: Any,
+    w_m: np.ndarray,
+    *,
+    model: Any = None,
+    hysteresis_error: float = 0.3,
+    phases: int = 16,
+) -> dict[str, np.ndarray]:
+    """W_cl(f) = max |T/T̂ − 1| over the uncertainty set, and the parts it comes from.
+
+    The true loop (r_cmd → y) with G = Ĝ(1 + Δ_m), |Δ_m| ≤ |W_m|, and Γ∘Γ̂⁻¹ = 1 + Δ_h,
+    |Δ_h| ≤ δ_h (both complex discs: the hysteresis lags), the feedback meeting Γ's local
+    slope k in the design's sector (outer variant) or passing Γ̂⁻¹ and Γ (inner):
+
+        outer:  T = z^p [P(1+Δ_m)(1+Δ_h)·FF + L_k(1+Δ_m)·F] / (1 + L_k(1+Δ_m)),  L_k = k P K
+        inner:  T = z^p (1+Δ_m)(1+Δ_h)[P·FF + L0·F] / (1 + L0(1+Δ_m)(1+Δ_h))
+
+    δ_h acts on the feed-forward path (and, in the inner variant, on the loop), not on the outer
+    loop, whose gain uncertainty is the sector. T/T̂ − 1 is a linear-fractional map of each Δ,
+    so its largest modulus over a disc is on the disc's rim (evaluated on ``phases`` points);
+    where a loop 1 + L(1+Δ) can reach 0 inside the set, W_cl = inf (no robust stability, Q = 0).
+    Returns ``W_cl`` and, for the diagnosis, ``sector`` (Δ = 0: the sector alone), ``hyst``
+    (δ_h alone, the design's gain) and ``model`` (W_m alone, over the sector).
+    """
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    w_m = np.broadcast_to(np.asarray(w_m, dtype=float), f.shape)
+    p = _loop_parts(design, f, model)
+    P, F, FF, L0, zp = p["P"], p["F"], p["FF"], p["L0"], p["zp"]
+    T_hat = zp * (P * FF + L0 * F) / (1.0 + L0)
+    Tsafe = np.where(np.abs(T_hat) > 1e-300, T_hat, 1.0)
+    ring = np.exp(2j * np.pi * np.arange(phases) / phases)
+    inner = design.variant == "inner" and design.feedback is not None
+    scales = np.array([1.0]) if inner else _loop_scales(design, hysteresis_error)
+    dm = np.concatenate([[0.0], ring])[None, :, None] * w_m[:, None, None]  # (f, m, 1)
+    dh = np.concatenate([[0.0], ring])[None, None, :] * float(hysteresis_error)  # (1, 1, h)
+    worst = np.zeros(f.size)
+    parts = {"sector": np.zeros(f.size), "hyst": np.zeros(f.size), "model": np.zeros(f.size)}
+    unstable = np.zeros(f.size, dtype=bool)
+    for k in scales:
+        Lk = (k * L0)[:, None, None]
+        Pf, Ff, FFf = P[:, None, None], F[:, None, None], FF[:, None, None]
+        if inner:
+            g = (1 + dm) * (1 + dh)
+            den = 1 + Lk * g
+            num = g * (Pf * FFf + Lk * Ff)
+        else:
+            den = 1 + Lk * (1 + dm)
+            num = Pf * (1 + dm) * (1 + dh) * FFf + Lk * (1 + dm) * Ff
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = np.abs(zp[:, None, None] * num / den / Tsafe[:, None, None] - 1)
+        # robust stability of the loop: the rim of 1 + L(1 + Δ) must not wind round 0, i.e.
+        # |1 + L| > |L|·|W| (outer; for the inner loop with the product of both discs)
+        if design.feedback is not None:
+            rad = w_m if not inner else (1 + w_m) * (1 + hysteresis_error) - 1
+            Lk1 = k * L0
+            unstable |= np.abs(1 + Lk1) <= np.abs(Lk1) * rad * (1 + 1e-9)
+        d = np.where(np.isfinite(d), d, np.inf)
+        worst = np.maximum(worst, d.reshape(f.size, -1).max(axis=1))
+        parts["sector"] = np.maximum(parts["sector"], d[:, 0, 0])
+        parts["model"] = np.maximum(parts["model"], d[:, :, 0].max(axis=1))
+        if k == 1.0 or inner:
+            parts["hyst"] = np.maximum(parts["hyst"], d[:, 0, :].max(axis=1))
+    worst = np.where(unstable, np.inf, worst)
+    return {"f": f, "W_cl": worst, "T": T_hat, **parts}
 
 
 def default_model_error(f_hz: Any, *, at_one_hz: float = 1000.0) -> np.ndarray:
@@ -190,6 +289,7 @@ class LearningFilter:
     rho: float
     rho_max: float
     period: int | None = None
+    shape: np.ndarray | None = None  # harmonics × low-pass × L cap: Q apart from the condition
 
     def condition(self) -> str:
         return (
@@ -221,7 +321,7 @@ def learning_filter(
     gain: float = 1.0,
     rho_max: float = 0.5,
     q_hz: float | None = None,
-    max_inverse_gain: float = 3.0,
+    max_inverse_gain: float | None = None,
     smooth_hz: float = 5.0,
     lowpass_hz: float | None = 2500.0,
     period: float | None = None,
@@ -241,23 +341,26 @@ def learning_filter(
         pad = max(1024, min(int(n), 8192)) if pad is None else int(pad)
         n_fft = 1 << int(np.ceil(np.log2(n + pad)))
     f = np.fft.rfftfreq(n_fft, 1.0 / fs)
-    T = design_loop_response(design, f, model)["T"]
-    W = (1 + hysteresis_error) * (1 + _model_error_mag(model_error, f, model_error_hz)) - 1
-    W_cl = np.zeros(f.size)
-    for scale in _loop_scales(design, hysteresis_error):
-        rk = design_loop_response(design, f, model, scale)
-        Tsafe = np.where(np.abs(T) > 1e-300, T, 1.0)
-        ratio = np.abs(rk["T"] / Tsafe)
-        den = np.maximum(1.0 - np.abs(rk["T0"]) * W, 0.05)
-        Wk = np.abs(rk["T"] / Tsafe - 1) + ratio * np.abs(rk["S"]) * W / den
-        W_cl = np.maximum(W_cl, np.where(np.isfinite(Wk), Wk, 1e6))
+    unc = closed_loop_uncertainty(
+        design,
+        f,
+        _model_error_mag(model_error, f, model_error_hz),
+        model=model,
+        hysteresis_error=hysteresis_error,
+    )
+    T, W_cl = unc["T"], unc["W_cl"]
+    if max_inverse_gain is None:
+        # periodic: the target's own harmonics, so follow F r where F rolls off (≤ 10× |T̂|);
+        # trial form: the whole band, where |T̂| is small there is mostly noise to learn
+        max_inverse_gain = 10.0 if period is not None else 3.0
     Tmag = np.abs(T)
     L = np.where(Tmag > 1e-12, 1.0 / np.where(Tmag > 1e-12, T, 1.0), 0.0)
     # cap |L| where T̂ is small: beyond the loop's band there is nothing to follow
     cap = np.minimum(1.0, max_inverse_gain * Tmag)
 
     def rho_of(Q: np.ndarray) -> float:
-        return float(np.max(Q * (abs(1 - gain) + gain * W_cl)))
+        on = Q > 0  # Q = 0 where W_cl = inf (no robust stability there): nothing learned
+        return float(np.max(Q[on] * (abs(1 - gain) + gain * W_cl[on]), initial=0.0))
 
     if q_hz is None:
         # the largest zero-phase |Q| meeting the condition at every frequency, smoothed by a
@@ -265,7 +368,8 @@ def learning_filter(
         bound = np.minimum(1.0, rho_max / (abs(1 - gain) + gain * W_cl))
         if period is None:
             w = max(1, round(smooth_hz * n_fft / fs))
-            Q = _running_mean(_running_min(bound, w), w) * cap
+            Q = _running_mean(_running_min(bound, w), w)
+            Q = np.where(Q > 1e-9, Q, 0.0) * cap  # the mean's round-off where the bound is 0
         else:  # one condition per harmonic of the period: nothing in between to smooth
             Q = bound * cap
             if harmonic_hz is not None:
@@ -273,11 +377,17 @@ def learning_filter(
                 # no reference content, and a command there changes the reversals of Γ̂⁻¹
                 h = f / float(harmonic_hz)
                 Q = Q * (np.abs(h - np.round(h)) < 1e-6)
+        shape = cap.copy()
+        if period is not None and harmonic_hz is not None:
+            h = f / float(harmonic_hz)
+            shape = shape * (np.abs(h - np.round(h)) < 1e-6)
         if lowpass_hz is not None:
-            Q = Q / np.sqrt(1.0 + (f / float(lowpass_hz)) ** 8)
+            lp = 1.0 / np.sqrt(1.0 + (f / float(lowpass_hz)) ** 8)
+            Q, shape = Q * lp, shape * lp
         q_hz = float(f[np.argmax(Q < 0.5)]) if np.any(Q < 0.5) else float(f[-1])
     else:
         Q = cap / np.sqrt(1.0 + (f / float(q_hz)) ** 8)
+        shape = Q.copy()
     return LearningFilter(
         n=int(n),
         n_fft=n_fft,
@@ -292,6 +402,7 @@ def learning_filter(
         rho=rho_of(Q),
         rho_max=float(rho_max),
         period=None if period is None else int(period),
+        shape=shape,
     )
 
 
@@ -309,7 +420,7 @@ def _loop_scales(design: Any, hysteresis_error: float) -> np.ndarray:
     else:
         k_lo, k_hi = design.sector()
         lo, hi = k_lo / design.k_h, k_hi / design.k_h
-    return np.linspace(min(lo, 1.0), max(hi, 1.0), 7)
+    return np.unique(np.r_[np.linspace(min(lo, 1.0), max(hi, 1.0), 7), 1.0])
 
 
 def _running_min(x: np.ndarray, w: int) -> np.ndarray:
@@ -365,10 +476,15 @@ class IterativeLearning:
         target: Any = None,
         model_error: Any = None,
         gain: float = 1.0,
-        warmup: int = 4,
+        warmup: int = 8,
         scored: slice | None = None,
         learn_window: tuple[float, float, float, float] | None = None,
         keep_history: bool = True,
+        measured: bool = True,
+        probe: float = 0.25,
+        confidence: float = 3.0,
+        guard: float = 1.3,
+        trial_residual: bool = True,
         **filter_options: Any,
     ) -> None:
         self.r = _signal(r, "r")
@@ -420,6 +536,32 @@ class IterativeLearning:
                 )
             self._periods = slice(k0, k1)
             self._c_period = np.zeros(P)
+            nb = P // 2 + 1
+            self._est = {"Sxy": np.zeros(nb, complex), "Sxx": np.zeros(nb), "prev": None}
+            if (k1 - k0) // P < 2:
+                measured = False  # one period: no spread to weigh the estimates with
+        for name, v, lo_, hi_ in (
+            ("probe", probe, 0.0, 1.0),
+            ("confidence", confidence, 1.0, 100.0),
+            ("guard", guard, 1.0, 10.0),
+        ):
+            if not (np.isfinite(v) and lo_ <= v <= hi_):
+                raise InvalidArgument(f"{name} must lie in [{lo_}, {hi_}], got {v}")
+        self.measured = bool(measured) and P is not None
+        self.probe, self.confidence, self.guard = float(probe), float(confidence), float(guard)
+        self._scale = 1.0  # the guard halves the learning gain when a trial gets worse
+        self._best: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.estimate: np.ndarray | None = None  # Ĥ at the period's bins (measured form)
+        # what repeats from trial to trial but not from period to period (an output
+        # disturbance, the start-up): learned in the trial form on the rest of the error
+        self._trial_filter = None
+        self._c_trial = np.zeros(n)
+        if P is not None and trial_residual:
+            opts = {k: v for k, v in filter_options.items() if k not in ("period", "harmonic_hz")}
+            self._trial_filter = learning_filter(
+                design, n, model_error=model_error, gain=gain, **opts
+            )
+        self.q_used: np.ndarray | None = None
         self.correction = np.zeros(n)
         self.history: list[TrialRecord] = []
         self.rms: list[float] = []
@@ -443,6 +585,73 @@ class IterativeLearning:
         y = _signal(y, "y", self.r.size)
         return float(np.sqrt(np.mean((self.target - y)[self.scored] ** 2)))
 
+    def _measured_step(self, e: np.ndarray, rms: float, j: int, g: float, c_trial: np.ndarray):
+        """One periodic update with the trial-to-trial response measured at the period's bins.
+
+        E (the period-averaged error spectrum) and its variance v (the spread over the window's
+        periods / their number) per bin; between consecutive trials ΔE = −H·ΔC, so the weighted
+        least-squares estimate with the model as prior (weight 1/(|T̂|·W_cl)²) is
+
+            Ĥ = (Σ conj(ΔC)(−ΔE)/v_Δ + w_p·T̂) / (Σ |ΔC|²/v_Δ + w_p),  σ_H² = 1/(Σ|ΔC|²/v_Δ + w_p)
+
+        L = 1/Ĥ, and the condition checked per bin is |Q|(|1 − γ₀| + γ₀·δ) ≤ rho_max with
+        δ = min(W_cl, confidence·σ_H/|Ĥ|): the model's bound until the trials measure H better.
+        A bin never excited gets Q ≥ ``probe`` (one cautious step, then measured). Guard: a
+        trial more than ``guard`` × the best so far (after the third) returns to the best
+        command and halves the gain. Returns the new period, the estimator state and the rest.
+        """
+        lf, P = self.filter, int(self.filter.period)
+        per = e[self._periods].reshape(-1, P)
+        E_all = np.fft.rfft(per, axis=1)
+        E = E_all.mean(axis=0)
+        v = np.maximum(E_all.var(axis=0, ddof=1).real / per.shape[0], 1e-30)
+        C = np.fft.rfft(self._c_period)
+        st = self._est
+        Sxy, Sxx = st["Sxy"].copy(), st["Sxx"].copy()
+        if st["prev"] is not None:
+            C0, E0, v0 = st["prev"]
+            dC, dE = C - C0, E - E0
+            Sxy += np.conj(dC) * (-dE) / (v + v0)
+            Sxx += np.abs(dC) ** 2 / (v + v0)
+        T = lf.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w_p = np.where(np.isfinite(lf.W_cl), 1.0 / (np.abs(T) * lf.W_cl) ** 2, 0.0)
+        w_p = np.minimum(np.nan_to_num(w_p, nan=0.0, posinf=1e30), 1e30)
+        den = Sxx + w_p
+        H = np.where(den > 0, (Sxy + w_p * T) / np.where(den > 0, den, 1.0), T)
+        # an estimate outside the model's set |H/T̂ − 1| ≤ W_cl (the response is not linear
+        # there, e.g. u saturating) is brought back to the set's edge
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dev = H / np.where(np.abs(T) > 1e-12, T, 1.0) - 1
+            shrink = np.minimum(1.0, lf.W_cl / np.abs(dev))
+        H = np.where(np.isfinite(shrink) & (np.abs(T) > 1e-12), T * (1 + dev * shrink), H)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = self.confidence / np.sqrt(den) / np.abs(H)
+        delta = np.minimum(lf.W_cl, np.where(np.isfinite(rel), rel, np.inf))
+        g0 = lf.gain * self._scale
+        with np.errstate(divide="ignore"):
+            Qb = np.minimum(1.0, lf.rho_max / (abs(1 - g0) + g0 * delta))
+        shape = lf.shape if lf.shape is not None else np.ones_like(Qb)
+        Q = Qb * shape
+        fresh = (Sxx == 0) & (shape > 0)
+        Q = np.where(fresh, np.maximum(Q, self.probe * shape), Q)
+        Hs = np.where(np.abs(H) > 1e-12, H, 1.0)
+        L = np.where(np.abs(H) > 1e-12, 1.0 / Hs, 0.0)
+        scale, best = self._scale, self._best
+        base = self._c_period
+        g0 = lf.gain * scale
+        if best is None or rms < best[0]:
+            best = (rms, self._c_period.copy(), c_trial.copy())
+        elif j >= 1 and rms > self.guard * best[0]:
+            # the last step made it worse: back to the best command, half the gain (this
+            # trial's measurement still goes into the estimate)
+            scale = 0.5 * scale
+            est = {"Sxy": Sxy, "Sxx": Sxx, "prev": (C, E, v)}
+            return best[1].copy(), est, (H, Q, scale, best, True)
+        c_period = (1 - g) * base + g * np.fft.irfft(Q * (C + g0 * L * E), P)
+        est = {"Sxy": Sxy, "Sxx": Sxx, "prev": (C, E, v)}
+        return c_period, est, (H, Q, scale, best, False)
+
     def update(self, y_measured: Any) -> float:
         """Learn from the trial that ran ``self.command`` and measured y; returns its RMS."""
         y = _signal(y_measured, "the trial's output", self.r.size)
@@ -461,10 +670,28 @@ class IterativeLearning:
             # average the error over the whole periods of the learning window (the LVDT noise
             # averages out), learn one period, repeat it over the trial (tapered in at the start)
             e_avg = e[self._periods].reshape(-1, P).mean(axis=0)
-            c_period = (1 - g) * self._c_period + g * self.filter.apply_period(
-                self._c_period, e_avg, g0
-            )
+            reverted, c_trial = False, self._c_trial
+            if not self.measured:
+                c_period = (1 - g) * self._c_period + g * self.filter.apply_period(
+                    self._c_period, e_avg, g0
+                )
+            else:
+                c_period, est, extra = self._measured_step(e, rms, j, g, self._c_trial)
+                reverted = extra[4]
             c_new = self.ramp_in * np.resize(c_period, self.r.size)
+            if self._trial_filter is not None:
+                if reverted:
+                    c_trial = extra[3][2].copy()
+                else:
+                    e_res = self.window * (e - self.ramp_in * np.resize(e_avg, self.r.size))
+                    g1 = g0 * (self._scale if self.measured else 1.0)
+                    # no period to average the noise over: a running mean over the trials
+                    # from the first (a = 1/(j + 1)), so the noise is never learned in full
+                    a = 1.0 / (j + 1)
+                    c_trial = (1 - a) * self._c_trial + a * self._trial_filter.apply(
+                        self._c_trial, e_res, g1
+                    )
+                c_new = c_new + c_trial
         c_new = np.clip(self.r + c_new, *self.travel) - self.r
         if not np.all(np.isfinite(c_new)):  # pragma: no cover - guarded by the checks above
             raise InvalidArgument("the update produced non-finite values")
@@ -472,6 +699,11 @@ class IterativeLearning:
         self.correction = c_new
         if c_period is not None:
             self._c_period = c_period
+        if P is not None:
+            self._c_trial = c_trial
+        if self.measured:
+            self._est = est
+            self.estimate, self.q_used, self._scale, self._best = extra[:4]
         self.rms.append(rms)
         if self.keep_history:
             self.history.append(TrialRecord(cmd, y, e, rms, g))
@@ -480,8 +712,10 @@ class IterativeLearning:
 
 @dataclass
 class LearningResult:
-    """What :func:`learn` found: the correction (µm, r + correction is the learned command),
-    RMS of target − y_measured per trial (the first unlearned), the filter and history."""
+    """What :func:`learn` found: the correction (µm, r + correction is the learned command:
+    the command of the trial that measured the lowest RMS), RMS of target − y_measured per
+    trial (the first unlearned), the filter and history; ``learner.command`` is the next
+    command the learner would try."""
 
     correction: np.ndarray
     command: np.ndarray
@@ -528,7 +762,7 @@ def learn(
 
     Runs ``iterations`` trials (the first with r itself) and returns the correction learned from
     all of them; stops early once a trial's RMS is ≤ tol (µm) when tol is given. ``options``:
-    gain (γ₀, 1), warmup (4), scored (slice of r, default the second half), model_error_hz,
+    gain (γ₀, 1), warmup (8), scored (slice of r, default the second half), model_error_hz,
     hysteresis_error, rho_max, q_hz, max_inverse_gain (see :func:`learning_filter`).
     converged: the last two trials within 5 % (or tol reached).
     """
@@ -539,20 +773,24 @@ def learn(
         raise InvalidArgument(f"iterations must be ≥ 1, got {iterations}")
     ilc = IterativeLearning(design, r, target=target, model_error=model_error, **options)
     converged = False
+    best_rms, best_cmd = np.inf, ilc.command.copy()
     for j in range(iterations):
-        y = trial(ilc.command.copy())
+        cmd = ilc.command.copy()
+        y = trial(cmd.copy())
         try:
             rms = ilc.update(y)
         except InvalidArgument as exc:
             raise InvalidArgument(f"trial {j + 1}: {exc}") from exc
+        if rms < best_rms:  # the result is the command of the best measured trial
+            best_rms, best_cmd = rms, cmd
         if tol is not None and rms <= tol:
             converged = True
             break
     if not converged and ilc.trials >= 2:
         converged = abs(ilc.rms[-1] - ilc.rms[-2]) <= 0.05 * ilc.rms[-2]
     return LearningResult(
-        correction=ilc.correction.copy(),
-        command=ilc.command,
+        correction=best_cmd - ilc.r,
+        command=best_cmd,
         rms=list(ilc.rms),
         trials=ilc.trials,
         converged=bool(converged),
