@@ -59,6 +59,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="design every H∞ feedback against the identification's own error bound W_m "
         "(a multiplicative uncertainty block beside the hysteresis sector)",
     )
+    p.add_argument(
+        "--no-learning",
+        action="store_true",
+        help="skip the learning-control rows (20 ILC trials per scenario and a raster)",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument(
         "--jobs",
@@ -93,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
             progress=progress,
             jobs=args.jobs,
             model_error=args.model_error,
+            learning=not args.no_learning,
         )
     except ValueError as exc:  # pms.errors derive from ValueError (identification included)
         print(f"pms reproduce: error: {type(exc).__name__}: {exc}", file=sys.stderr)

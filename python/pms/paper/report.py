@@ -48,7 +48,51 @@ _CAPTIONS = {
     "hysteresis": "Hysteresis loops of the design model's Preisach operator (cf. Fig. 7)",
     "preisach_density": "Preisach density of the design model (cf. Fig. 14)",
     "bode": "Bode plot of the design model's linear dynamics G",
+    "learning_convergence": "Iterative learning control: RMS of target − y per trial (log scale)",
+    "learning_errors": "Iterative learning control: target − y before learning and after",
 }
+
+#: Learning targets of the issue (µm, validated RMS on the true y).
+LEARNING_TARGETS_UM = {"sine600": 0.02, "square20": 0.03, "raster": 0.03}
+
+
+def learning_table_rows(rows: list[dict[str, Any]]) -> list[list[str]]:
+    """One markdown row per learning row: what it learned, before, after, checks."""
+    out = []
+    for r in rows:
+        tgt = LEARNING_TARGETS_UM.get(r["scenario"])
+        v = r.get("validated_rms_um")
+        out.append(
+            [
+                r["scenario"],
+                f"{r['target']} − y",
+                _fmt(r.get("first_true_rms_um")),
+                _fmt(min(r["rms_um"]) if r.get("rms_um") else None),
+                _fmt(v),
+                "—"
+                if tgt is None or v is None
+                else ("met" if v <= tgt else "**missed**") + f" (≤ {tgt:g})",
+                _fmt(len(r.get("rms_um", ()))),
+                _fmt(r.get("monotone")),
+                _fmt(r.get("u_in_range")),
+                _fmt(r.get("rho")),
+            ]
+        )
+    return out
+
+
+LEARNING_HEADER = [
+    "scenario",
+    "scored",
+    "trial 1, true y (µm)",
+    "best trial, measured (µm)",
+    "validated, true y (µm)",
+    "target",
+    "trials",
+    "monotone",
+    "u in range",
+    "ρ",
+]
 
 
 def _fmt(x: Any, nd: int = 3) -> str:
@@ -105,6 +149,11 @@ def format_table(report: Any) -> str:
         lines.append(
             f"{r['scenario']:<9} {r['controller']:<20}{cells} {u:>13} "
             f"{_paper_cell(report, r):>6}{flag}"
+        )
+    for r in getattr(report, "learning", []):
+        lines.append(
+            f"learning {r['scenario']:<9} ({r['target']} − y): trial 1 {r['first_true_rms_um']:.4f}"
+            f" → validated {r['validated_rms_um']:.4f} µm (true y) after {len(r['rms_um'])} trials"
         )
     lines.append(
         "peak: of the scored error (sine: r − y; square: F r − y), true y. paper: the paper's "
@@ -174,6 +223,7 @@ def report_dict(report: Any) -> dict[str, Any]:
             "notes": report.notes,
             "figures": report.figures,
             "elapsed_s": report.elapsed_s,
+            "learning": getattr(report, "learning", []),
         }
     )
 
@@ -414,6 +464,22 @@ def report_markdown(report: Any) -> str:
             "square it is the Bessel smoothing pre-filter (edge times after r's edge)."
         ),
         "",
+    ]
+    if getattr(report, "learning", None):
+        L += [
+            "## Learning control (ILC on the reference-aware composite)",
+            "",
+            (
+                "`pms.learn` on each scenario's `composite_ref` and on a 100 Hz raster "
+                "(10–70 µm, rounded turnarounds), trials from rest with fresh LVDT noise, the "
+                "learning model the identified one with its W_m; 'validated' is one more trial "
+                "with new noise on the learned command, scored on the true y over the settled half."
+            ),
+            "",
+        ]
+        L += _md_table(LEARNING_HEADER, learning_table_rows(report.learning))
+        L += [""]
+    L += [
         "## The paper's printed controller, eq. (27)",
         "",
     ]
@@ -510,6 +576,13 @@ def family_markdown(fam: Any) -> str:
         f"the paper's composite beats both feed-forward alone and feedback alone on {n_bm} of "
         f"{n_b}."
     )
+    learn = [(n, r) for n, rep in fam.reports.items() for r in getattr(rep, "learning", [])]
+    if learn:
+        L += ["", "## Learning control (validated RMS on the true y, µm)", ""]
+        L += _md_table(
+            ["bench", *LEARNING_HEADER],
+            [[n, *row] for (n, _), row in zip(learn, learning_table_rows([r for _, r in learn]))],
+        )
     if fam.excluded:
         L += ["", "## Benches not run", ""]
         L += [f"- `{k}`: {v}" for k, v in fam.excluded.items()]

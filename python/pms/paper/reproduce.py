@@ -26,6 +26,7 @@ from pms.design.feedforward import FeedforwardDesign, design_feedforward
 from pms.design.pid import design_pid_notch
 from pms.paper.eq27 import paper_eq27_check
 from pms.paper.figures import write_figures
+from pms.paper.learning import learning_rows
 from pms.paper.report import to_jsonable, write_report
 from pms.paper.scenarios import (
     BENCH_PERTURBATION,
@@ -71,6 +72,7 @@ class Report:
     notes: list[str] = field(default_factory=list)
     figures: dict[str, str] = field(default_factory=dict)
     elapsed_s: float = 0.0
+    learning: list[dict[str, Any]] = field(default_factory=list)
     results: dict[tuple[str, str], ClosedLoopResult] = field(default_factory=dict, repr=False)
 
     def row(self, scenario: str, controller: str) -> dict[str, Any]:
@@ -82,6 +84,10 @@ class Report:
     @property
     def name(self) -> str:
         return str(self.bench.get("name", "bench"))
+
+
+#: Trials of the learning rows (the issue's budget: ≤ 20).
+LEARNING_TRIALS = 20
 
 
 def _design_model(
@@ -155,9 +161,13 @@ def reproduce(
     progress: Callable[[str], None] | None = None,
     synthesis_options: dict[str, Any] | None = None,
     model_error: bool = False,
+    learning: bool = True,
 ) -> Report:
     """Run the paper's experiments on ``bench`` (default: ``default_bench()``).
 
+    learning: after the tracking rows, iterative learning control (:func:`pms.learn`, 20
+        trials, :func:`pms.paper.learning.learning_rows`) on each scenario's reference-aware
+        composite and on a 100 Hz raster, validated in a fresh trial.
     model_error: design every H∞ feedback against the identification's own error bound W_m
         as a multiplicative uncertainty block (besides the hysteresis sector); the report
         then says whether robust performance is proven with it.
@@ -217,6 +227,7 @@ def reproduce(
     results: dict[tuple[str, str], ClosedLoopResult] = {}
     sens: dict[str, CompositeDesign] = {}  # one controller per distinct feedback design
     prefilters: dict[str, dict[str, Any]] = {}
+    learn_designs: dict[str, CompositeDesign] = {}
     for sc in SCENARIOS.values():
         feedforward = ff(sc)
         corner = feedforward.prefilter_hz
@@ -247,6 +258,7 @@ def reproduce(
                 sens["H∞, paper weights" if name == "composite" else "PID + notch"] = ctrl
             if name == "composite_ref":
                 sens[f"H∞, reference-aware {sc.reference_hz:g} Hz"] = ctrl
+                learn_designs[sc.name] = ctrl
             if name == "feedforward":
                 err = ctrl.prefilter_error(sc.reference_hz, sc.harmonics)
                 prefilters[sc.name] = {
@@ -262,6 +274,20 @@ def reproduce(
                 }
                 if not sc.smooth:
                     prefilters[sc.name].update(edge_timing(ctrl))
+
+    learning_table: list[dict[str, Any]] = []
+    learning_figures: list[Path] = []
+    if learning and learn_designs:
+        learning_table, learning_figures = learning_rows(
+            bench,
+            learn_designs,
+            fs,
+            trials=LEARNING_TRIALS,
+            seed=seed,
+            model_error=None if ident is None else getattr(ident, "W_m", None),
+            out_dir=None if (out is None or not figures) else Path(out),
+            say=say,
+        )
 
     say("checking the paper's printed controller (eq. 27) ...")
     eq27 = to_jsonable(paper_eq27_check(model))
@@ -281,6 +307,7 @@ def reproduce(
         prefilters=prefilters,
         notes=_notes(designs, fbd, rows),
         results=results,
+        learning=learning_table,
     )
     if out is not None:
         out = Path(out)
@@ -288,6 +315,7 @@ def reproduce(
         if figures:
             say("drawing the figures ...")
             report.figures = write_figures(report, model, out, sens)
+            report.figures.update({p.stem: str(p) for p in learning_figures})
         report.elapsed_s = time.perf_counter() - t_start
         write_report(report, out)
     report.elapsed_s = time.perf_counter() - t_start
@@ -559,6 +587,7 @@ def reproduce_family(
     synthesis_options: dict[str, Any] | None = None,
     jobs: int = 1,
     model_error: bool = False,
+    learning: bool = True,
 ) -> FamilyReport:
     """:func:`reproduce` on each named bench of ``pms.benches.named()`` (default
     :data:`DEFAULT_FAMILY`), identification from each bench's own recording included.
@@ -600,6 +629,7 @@ def reproduce_family(
             "figures": figures and i == 0,
             "synthesis_options": synthesis_options,
             "model_error": model_error,
+            "learning": learning,
         }
 
     reports: dict[str, Report] = {}
