@@ -9,6 +9,7 @@ import numpy as np
 import pms
 import pytest
 from pms import paper as X
+from pms.paper.reproduce import LEARNING_TRIALS
 
 FS = 20000.0
 
@@ -225,3 +226,26 @@ def test_cli_rejects_bad_rate(tmp_path, capsys):
     args = parser.parse_args(["reproduce", "--out", str(tmp_path), "--fs", "-5", "--nominal"])
     assert reproduce_cli.run(args) == 2
     assert "fs" in capsys.readouterr().err
+
+
+def test_learning_rows(quick):
+    """The learning rows: both scenarios and the raster, each validated in a fresh trial on
+    the true y, u inside the range, the report's section and figures. On this bench (nominal
+    design model, 60 % runs, seed 3) learning takes square20 0.070 → 0.024 µm (0.35×), the
+    raster 0.088 → 0.016 (0.18×) and the sine 0.018 → 0.0125 (0.69×); asserted with the
+    trial-to-trial spread of a learned command (up to 19 %) as margin: ≤ 0.5×, ≤ 0.3×, < 1×."""
+    report, out, _ = quick
+    rows = {r["scenario"]: r for r in report.learning}
+    assert set(rows) == {"square20", "sine600", "raster"}
+    for name, r in rows.items():
+        assert len(r["rms_um"]) == LEARNING_TRIALS
+        assert r["u_in_range"], name
+        assert np.isfinite(r["validated_rms_um"]) and r["validated_rms_um"] > 0
+    assert rows["square20"]["validated_rms_um"] < 0.5 * rows["square20"]["first_true_rms_um"]
+    assert rows["raster"]["validated_rms_um"] < 0.3 * rows["raster"]["first_true_rms_um"]
+    assert rows["sine600"]["validated_rms_um"] < rows["sine600"]["first_true_rms_um"]
+    md = (out / "report.md").read_text()
+    assert "## Learning control" in md
+    assert (out / "learning_convergence.png").exists() and (out / "learning_errors.png").exists()
+    doc = json.loads((out / "report.json").read_text())
+    assert len(doc["learning"]) == 3
