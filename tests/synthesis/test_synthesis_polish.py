@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pms.synthesis import PIEZO_BLOCKS, closed_loop_mu, freqresp, hinf, piezo_plant
-from pms.synthesis.polish import _sigma_max, polish_controller
+from pms.synthesis.polish import _sigma_max, _SSProblem, polish_controller, polish_statespace
+from pms.synthesis.textbook import AIRCRAFT_BLOCKS, aircraft_omega, aircraft_plant
 from pms.synthesis.weights import paper_w1, paper_w2
 
 W = np.logspace(-1, 6, 600)
@@ -66,3 +67,72 @@ def test_sigma_max_matches_the_svd(p, q, seed):
     np.testing.assert_allclose(
         _sigma_max(M), np.linalg.norm(M, ord=2, axis=(1, 2)), rtol=1e-9, atol=1e-12
     )
+
+
+@pytest.fixture(scope="module")
+def aircraft_hinf():
+    """The aircraft case's H∞ controller (20 states, µ ≈ 1.543 on 60 points)."""
+    P = aircraft_plant()
+    return P, hinf(P, 5, 2).K
+
+
+def test_statespace_polish_gradient_is_exact(aircraft_hinf):
+    """The analytic gradient of log σ̄(D M D⁻¹) against a central difference, in every
+    parameter group (poles, B, C, D and the per-frequency scales)."""
+    P, K = aircraft_hinf
+    w = aircraft_omega(40)
+    pr = _SSProblem(P, K, AIRCRAFT_BLOCKS, w, 5, 2, tune_poles=True)
+    rng = np.random.default_rng(1)
+    th, x = pr.theta0, rng.normal(size=(w.size, 1)) * 0.3
+    _, gth, gx = pr.eval(th, x)
+    h = 1e-6
+    for i in rng.choice(th.size, 12, replace=False):
+        e = np.zeros_like(th)
+        e[i] = h * max(abs(th[i]), 1.0)
+        num = (pr.eval(th + e, x)[0] - pr.eval(th - e, x)[0]) / (2 * e[i])
+        np.testing.assert_allclose(gth[:, i], num, rtol=1e-4, atol=1e-6)
+    num = (pr.eval(th, x + h)[0] - pr.eval(th, x - h)[0]) / (2 * h)
+    np.testing.assert_allclose(gx[:, 0], num, rtol=1e-4, atol=1e-6)
+
+
+def test_statespace_polish_realisation_and_gain(aircraft_hinf):
+    """The modal realisation is the same controller, and one round lowers µ (1.543 → 1.10
+    here, checked by closed_loop_mu, which also checks stability), order kept."""
+    P, K = aircraft_hinf
+    w = aircraft_omega(60)
+    pr = _SSProblem(P, K, AIRCRAFT_BLOCKS, w, 5, 2, tune_poles=True)
+    np.testing.assert_allclose(freqresp(pr.ss(pr.theta0), w), freqresp(K, w), rtol=1e-7, atol=1e-9)
+    mu0 = closed_loop_mu(P, K, AIRCRAFT_BLOCKS, w)[0].max()
+    Kp, mu = polish_statespace(P, K, AIRCRAFT_BLOCKS, w, nmeas=5, ncon=2, rounds=1, maxiter=20)
+    assert Kp.nstates == K.nstates
+    np.testing.assert_allclose(mu, closed_loop_mu(P, Kp, AIRCRAFT_BLOCKS, w)[0], rtol=1e-6)
+    assert mu0 == pytest.approx(1.543, abs=2e-3)
+    assert mu.max() < 1.12  # achieved 1.0995
+
+
+def test_statespace_polish_rejected_rounds_leave_the_start(aircraft_hinf):
+    P, K = aircraft_hinf
+    w = aircraft_omega(30)
+    Kp, mu = polish_statespace(
+        P, K, AIRCRAFT_BLOCKS, w, nmeas=5, ncon=2, maxiter=5, extra_stable=lambda _: False
+    )
+    np.testing.assert_allclose(freqresp(Kp, w), freqresp(K, w), rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(mu, closed_loop_mu(P, K, AIRCRAFT_BLOCKS, w)[0], rtol=1e-7)
+
+
+def test_statespace_polish_bad_input(aircraft_hinf):
+    P, K = aircraft_hinf
+    w = aircraft_omega(20)
+    kw = {"nmeas": 5, "ncon": 2}
+    with pytest.raises(ValueError, match="inputs"):
+        polish_statespace(P, K[:, :4], AIRCRAFT_BLOCKS, w, **kw)
+    with pytest.raises(ValueError, match="stabilise"):
+        polish_statespace(P, -K, AIRCRAFT_BLOCKS, w, **kw)
+    with pytest.raises(ValueError, match="blocks"):
+        polish_statespace(P, K, [(2, 2), (7, 7)], w, **kw)
+    with pytest.raises(ValueError, match="rounds"):
+        polish_statespace(P, K, AIRCRAFT_BLOCKS, w, rounds=0, **kw)
+    with pytest.raises(ValueError, match="box"):
+        polish_statespace(P, K, AIRCRAFT_BLOCKS, w, box=-1.0, **kw)
+    with pytest.raises(ValueError, match="omega"):
+        polish_statespace(P, K, AIRCRAFT_BLOCKS, [], **kw)

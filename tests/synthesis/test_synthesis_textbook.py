@@ -3,9 +3,9 @@ grids; the per-iteration history, the stall rule, reduction, and bad input.
 
 Achieved here (2 shared cores, default D-K settings unless stated): distillation µ = 0.9750 in
 8 iterations (the 8th only analyses the K the stall rule left pending), ≈ 6 s on an idle
-machine (book: 0.974; target ≤ 0.98 in ≤ 10 s); aircraft µ = 0.9754 with γ_rel = 1.0001 and
-6th-order scales (dkpy's documentation: 0.9824; target ≤ 0.975, missed by 4e-4 — a D-K fixed
-point, see ``test_aircraft_reaches_the_0975_target``).
+machine (book: 0.974; target ≤ 0.98 in ≤ 10 s); aircraft: D-K with γ_rel = 1.0001 stops at
+its fixed point 0.9755 (µ flat over the grid), the final joint K–D polish (``polish=True``)
+takes it to 0.9720 (dkpy's documentation: 0.9824; target ≤ 0.975).
 """
 
 import time
@@ -30,7 +30,7 @@ from pms.synthesis.textbook import (
 from slycot import ab13md
 
 DIST_MU = 0.9750  # achieved by the D-K below; the assertions allow the stated margins
-AIR_MU = 0.9754
+AIR_MU = 0.9720  # after the polish; D-K alone: 0.9755
 STEPS = {"fit", "fit (order cap)", "fit (same order)", "fit x2", "fit x4", "gradient", "final"}
 
 
@@ -86,12 +86,12 @@ def aircraft():
         ncon=2,
         blocks=AIRCRAFT_BLOCKS,
         omega=aircraft_omega(),
-        d_order=6,
         gamma_rel=1.0001,
         gamma_tol=5e-5,
         stall_tol=5e-5,
         max_iter=15,
         progress=False,
+        polish=True,
     )
     return P, res
 
@@ -196,14 +196,21 @@ def test_dk_history_reports_every_step(distillation):
 
 
 def test_aircraft_dk_beats_the_published_result(aircraft):
-    """Mackenroth §14.1 (dkpy's documentation: µ = 0.9824 with 4th-order scales): achieved
-    0.9754, confirmed by AB13MD on 600 points (the 7 × 8 block padded to 8 × 8)."""
+    """Mackenroth §14.1 (dkpy's documentation: µ = 0.9824 with 4th-order scales; target
+    ≤ 0.975): D-K reaches its fixed point 0.9755, the polish 0.9720, confirmed by AB13MD on
+    600 points (the 7 × 8 block padded to 8 × 8). Margin 0.002 (run-to-run spread of the
+    SLSQP polish seen: 0.9717–0.9720)."""
     P, res = aircraft
     assert P.nstates == 20 and (P.ninputs, P.noutputs) == (11, 15)
-    assert res.mu_peak <= AIR_MU + 0.001
-    assert res.mu_peak < 0.9824
+    dk = [e for e in res.history if not e["step"].startswith("polish")]
+    assert len(dk) == res.iterations
+    assert min(e["mu_peak"] for e in dk) == pytest.approx(0.9755, abs=5e-4)
+    last = res.history[-1]
+    assert last["step"] == "polish" and last["mu_peak"] == res.mu_peak
+    assert res.K.nstates == dk[-1]["order"]  # the polish keeps the order
+    assert res.mu_peak <= AIR_MU + 0.002 < 0.975
     mu_dense = ab13md_mu(P, res.K, AIRCRAFT_BLOCKS, dense(aircraft_omega()), 5, 2)
-    assert mu_dense.max() <= AIR_MU + 0.001
+    assert mu_dense.max() <= AIR_MU + 0.002
     assert mu_dense.max() == pytest.approx(res.mu_peak, rel=1e-3)
     assert np.all(np.real(lft_lower(P, res.K, 5, 2).poles()) < 0)
     best = [e["best_mu"] for e in res.history]

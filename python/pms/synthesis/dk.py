@@ -392,6 +392,8 @@ def dk_iteration(
     gamma_tol: float = 1e-3,
     search: bool = True,
     max_seconds: float | None = None,
+    polish: bool = False,
+    polish_rounds: int = 1,
 ) -> DKResult:
     """µ-synthesis by D-K iteration.
 
@@ -422,6 +424,13 @@ def dk_iteration(
         below) instead of taking the plain D-K fit.
     progress : bool
         Print one line per iteration.
+    polish, polish_rounds :
+        After the iterations, polish the best controller (order kept) by
+        :func:`~pms.synthesis.polish.polish_statespace`: K's poles and B, C, D with the D-scales
+        free at every frequency of a grid twice as dense as ``omega`` over the same range, in
+        ``polish_rounds`` SLSQP rounds. It is kept only if the loop stays stable and µ on
+        ``omega`` falls; the history then ends with an entry whose ``step`` is "polish"
+        (``gamma`` NaN: the polished K is no H∞ controller of a scaling).
     post : callable, optional
         Applied to each synthesised controller before the µ analysis (e.g. order reduction):
         the D-scales are then those of the post-processed loop, and the best post-processed
@@ -472,6 +481,8 @@ def dk_iteration(
             raise ValueError(f"{nm} must be a finite number ≥ 0, got {v!r}")
     if not (np.isfinite(gamma_tol) and 0 < gamma_tol < 1):
         raise ValueError(f"gamma_tol must be in (0, 1), got {gamma_tol!r}")
+    if not isinstance(polish_rounds, (int, np.integer)) or polish_rounds < 1:
+        raise ValueError(f"polish_rounds must be a positive integer, got {polish_rounds!r}")
     if max_seconds is not None and not (max_seconds > 0):
         raise ValueError(f"max_seconds must be positive, got {max_seconds!r}")
     nz, nw = P.noutputs - nmeas, P.ninputs - ncon
@@ -608,8 +619,10 @@ def dk_iteration(
             stop_reason = f"time limit {max_seconds:g} s"
             break
         fits, res = new[1], new[2]
+    best.iterations = len(history)  # D-K iterations (the polish entry is not one)
+    if polish and np.isfinite(best.mu_peak) and best.K.nstates:
+        _polish_best(best, P, blocks, w, nmeas, ncon, polish_rounds, t_start, progress)
     best.converged = best.mu_peak < 1.0
-    best.iterations = len(history)
     best.seconds = time.perf_counter() - t_start
     best.stop_reason = stop_reason
     return best
@@ -659,3 +672,43 @@ def _fit_all(w, d, weight, d_order, tol):
 def _bound(M, fits, blocks, w):
     """max over the grid of σ̄(D M D⁻¹) with the rational scaling ``fits``."""
     return float(_scaled_sigma(M, _log_scales(fits, w), blocks)[0].max())
+
+
+def _polish_best(best, P, blocks, w, nmeas, ncon, rounds, t_start, progress):
+    """The final joint K–D polish of :func:`dk_iteration` (``polish=True``), in place."""
+    from .polish import polish_statespace
+
+    t0 = time.perf_counter()
+    wp = np.logspace(np.log10(w.min()), np.log10(w.max()), 2 * w.size)
+    try:
+        K, _ = polish_statespace(P, best.K, blocks, wp, nmeas=nmeas, ncon=ncon, rounds=rounds)
+    except ValueError:  # e.g. a defective controller A: keep the D-K controller
+        K = best.K
+    mu, d = closed_loop_mu(P, K, blocks, w, nmeas=nmeas, ncon=ncon)
+    peak = float(mu.max())
+    gained = peak < best.mu_peak
+    if gained:
+        best.K, best.mu_peak, best.mu, best.d_scales = K, peak, mu, d
+    entry = {
+        "iteration": len(best.history) + 1,
+        "gamma": np.nan,
+        "gamma_opt": np.nan,
+        "mu_peak": peak,
+        "order": K.nstates,
+        "bound_before": np.nan,
+        "bound_after": np.nan,
+        "fit_fallback": False,
+        "d_orders": [],
+        "step": "polish" if gained else "polish (no gain)",
+        "next_gamma": np.nan,
+        "best_mu": best.mu_peak,
+        "seconds": time.perf_counter() - t0,
+        "elapsed": time.perf_counter() - t_start,
+    }
+    best.history.append(entry)
+    if progress:
+        print(
+            f"D-K polish: mu_peak = {peak:.4f}  K order = {K.nstates:2d}  "
+            f"({'kept' if gained else 'not kept'}, {entry['seconds']:.2f} s)",
+            flush=True,
+        )

@@ -28,7 +28,7 @@ from .dk import check_omega, freqresp
 from .hinf import as_statespace, lft_lower
 from .mu import _index_maps, check_blocks, mu_upper_bound
 
-__all__ = ["polish_controller"]
+__all__ = ["polish_controller", "polish_statespace"]
 
 
 def _pair_up(roots, tol):
@@ -303,3 +303,278 @@ def polish_controller(
             break
         th, Kbest, mu, d, best_peak = r.x, cand, mu_c, d_c, float(mu_c.max())
     return Kbest, mu
+
+
+# --------------------------------------------------------------------------------------------
+# MIMO: the joint K–D polish of a state-space controller (any order, any block structure)
+
+
+def _real_modal(K):
+    """A real modal realisation of K: A block diagonal (1×1 real poles, 2×2 [[σ, ω], [−ω, σ]]
+    pairs), states scaled so that each has equal input and output coupling. Returns (A, B, C,
+    D, pairs) with pairs the first index of each 2×2 block."""
+    A, B, C, D = (np.asarray(x, float) for x in (K.A, K.B, K.C, K.D))
+    lam, V = np.linalg.eig(A)
+    cols, pairs, done = [], [], np.zeros(len(lam), bool)
+    for i in np.argsort(lam.real):
+        if done[i]:
+            continue
+        done[i] = True
+        if abs(lam[i].imag) > 1e-12 * max(abs(lam[i]), 1e-300):
+            j = int(np.argmin(np.where(done, np.inf, np.abs(lam - np.conj(lam[i])))))
+            done[j] = True
+            pairs.append(len(cols))
+            # V[:, i] = a + jb with λ = σ + jω: A [a b] = [a b] [[σ, ω], [−ω, σ]]
+            cols += [V[:, i].real, V[:, i].imag]
+        else:
+            cols.append(V[:, i].real)
+    T = np.column_stack(cols) if cols else np.zeros((0, 0))
+    if T.size and np.linalg.cond(T) > 1e12:
+        raise ValueError("the controller's A is not diagonalisable (defective modes)")
+    Am = np.linalg.solve(T, A @ T) if T.size else A
+    Bm = np.linalg.solve(T, B) if T.size else B
+    Cm = C @ T if T.size else C
+    sc = np.sqrt(np.linalg.norm(Cm, axis=0) / np.maximum(np.linalg.norm(Bm, axis=1), 1e-300))
+    sc = np.where(np.isfinite(sc) & (sc > 0), sc, 1.0)
+    for p in pairs:  # one scale per pair keeps its block [[σ, ω], [−ω, σ]]
+        sc[p] = sc[p + 1] = np.sqrt(sc[p] * sc[p + 1])
+    Am = Am * sc[:, None] / sc[None, :]
+    Bm, Cm = Bm * sc[:, None], Cm / sc[None, :]
+    # exact block-diagonal form (drop the rounding off the blocks)
+    n = Am.shape[0]
+    mask = np.eye(n, dtype=bool)
+    for p in pairs:
+        mask[p, p + 1] = mask[p + 1, p] = True
+    return np.where(mask, Am, 0.0), Bm, Cm, D, pairs
+
+
+class _SSProblem:
+    """µ-bound pieces of F_l(P, K) on a grid for K = (A(θ_A), B, C, D) in real modal form, with
+    their gradients: log σ̄(D_l M D_r⁻¹) at each frequency with respect to K's parameters and
+    the per-frequency log-scales."""
+
+    def __init__(self, P, K, blocks, w, nmeas, ncon, tune_poles):
+        self.A0, B, C, D, self.pairs = _real_modal(K)
+        self.n, self.nmeas, self.ncon, self.tune_poles = self.A0.shape[0], nmeas, ncon, tune_poles
+        Pj = freqresp(P, w)
+        nz, nw = P.noutputs - nmeas, P.ninputs - ncon
+        self.P11, self.P12 = Pj[:, :nz, :nw], Pj[:, :nz, nw:]
+        self.P21, self.P22 = Pj[:, nz:, :nw], Pj[:, nz:, nw:]
+        self.s = 1j * w
+        self.rb, self.cb = _index_maps(blocks)
+        self.nb, self.nw = len(blocks), w.size
+        n = self.n
+        # pole parameters: the diagonal of A (σ of every block) and ω of each pair
+        self.iw = np.array(self.pairs, dtype=int)
+        pa = [np.diag(self.A0), self.A0[self.iw, self.iw + 1]] if tune_poles else []
+        self.theta0 = np.concatenate(pa + [B.ravel(), C.ravel(), D.ravel()])
+        self.npole = (n + self.iw.size) if tune_poles else 0
+        self.nth = self.theta0.size
+
+    def split(self, th):
+        n, m, c = self.n, self.nmeas, self.ncon
+        i = self.npole
+        if self.tune_poles:
+            A = np.diag(th[:n])
+            A[self.iw, self.iw + 1] = th[n:i]
+            A[self.iw + 1, self.iw] = -th[n:i]
+        else:
+            A = self.A0
+        B = th[i : i + n * m].reshape(n, m)
+        C = th[i + n * m : i + n * m + c * n].reshape(c, n)
+        D = th[i + n * m + c * n :].reshape(c, m)
+        return A, B, C, D
+
+    def ss(self, th):
+        return control.ss(*self.split(th))
+
+    def _parts(self, th):
+        A, B, C, D = self.split(th)
+        Phi = self._resolvent(A)
+        X = Phi @ B
+        Kj = C @ X + D
+        R = np.linalg.solve(np.eye(self.nmeas) - self.P22 @ Kj, self.P21)
+        Lt = np.linalg.solve(
+            np.swapaxes(np.eye(self.ncon) - Kj @ self.P22, 1, 2), np.swapaxes(self.P12, 1, 2)
+        )
+        M = self.P11 + self.P12 @ Kj @ R
+        return M, Phi, X, np.swapaxes(Lt, 1, 2), R, C
+
+    def _resolvent(self, A):
+        """(jωI − A)⁻¹ on the grid in closed form for the block-diagonal A."""
+        s, n = self.s, self.n
+        Phi = np.zeros((s.size, n, n), complex)
+        single = np.ones(n, bool)
+        for p in self.iw:
+            q = p + 1
+            single[[p, q]] = False
+            a, b = s - A[p, p], s - A[q, q]
+            det = a * b - A[p, q] * A[q, p]
+            Phi[:, p, p], Phi[:, q, q] = b / det, a / det
+            Phi[:, p, q], Phi[:, q, p] = A[p, q] / det, A[q, p] / det
+        i = np.flatnonzero(single)
+        Phi[:, i, i] = 1.0 / (s[:, None] - np.diag(A)[i][None, :])
+        return Phi
+
+    def closed(self, th):
+        return self._parts(th)[0]
+
+    def eval(self, th, x):
+        """(log σ̄ per frequency, ∂/∂θ (nω, nθ), ∂/∂x (nω, nb − 1)) with x the free log-scales."""
+        M, Phi, X, L, R, C = self._parts(th)
+        xf = np.concatenate([x, np.zeros((self.nw, 1))], 1)
+        dl, dr = np.exp(xf[:, self.rb]), np.exp(-xf[:, self.cb])
+        U, s, Vh = np.linalg.svd(M * dl[:, :, None] * dr[:, None, :])
+        u, v, sig = U[:, :, 0], np.conj(Vh[:, 0, :]), s[:, 0]
+        # dσ̄ = Re(uᴴ D_l dM D_r⁻¹ v), dM = L dK R: dσ̄ = Re Σ G ∘ dK with G = conj(a) bᵀ
+        a = (np.swapaxes(L, 1, 2) @ np.conj(dl * u)[:, :, None])[:, :, 0]  # conj(Lᴴ D_l u)
+        b = (R @ (dr * v)[:, :, None])[:, :, 0]
+        G = a[:, :, None] * b[:, None, :]
+        YtG = np.swapaxes(C @ Phi, 1, 2) @ G  # (CΦ)ᵀ G
+        grads = []
+        if self.tune_poles:
+            gA = (YtG @ np.swapaxes(X, 1, 2)).real  # (CΦ)ᵀ G (ΦB)ᵀ
+            diag = np.einsum("kii->ki", gA)
+            om = gA[:, self.iw, self.iw + 1] - gA[:, self.iw + 1, self.iw]
+            grads += [diag, om]
+        grads += [
+            YtG.real.reshape(self.nw, -1),
+            (G @ np.swapaxes(X, 1, 2)).real.reshape(self.nw, -1),  # G (ΦB)ᵀ
+            G.real.reshape(self.nw, -1),
+        ]
+        gth = np.concatenate(grads, 1) / sig[:, None]
+        gx = np.stack(
+            [
+                np.sum(np.abs(u[:, self.rb == k]) ** 2, 1)
+                - np.sum(np.abs(v[:, self.cb == k]) ** 2, 1)
+                for k in range(self.nb - 1)
+            ],
+            1,
+        )
+        return np.log(sig), gth, gx
+
+
+def _loop_stable(P, K, nmeas, ncon):
+    cl = lft_lower(P, K, nmeas, ncon)
+    return not cl.nstates or bool(np.max(np.linalg.eigvals(np.asarray(cl.A)).real) < 0)
+
+
+def polish_statespace(
+    P,
+    K,
+    blocks,
+    omega,
+    *,
+    nmeas: int,
+    ncon: int,
+    rounds: int = 3,
+    box: float = 0.2,
+    maxiter: int = 60,
+    tune_poles: bool = True,
+    extra_stable=None,
+):
+    """Tune a (MIMO) state-space controller, order kept, to lower the µ bound of F_l(P, K).
+
+    D-K alternates a K step for rational D-scales and a D step for a fixed K; at its fixed
+    point µ(ω) is flat, yet neither step alone can lower it. The polish moves both at once:
+    with K in real modal form (poles σ ± jω of A and every entry of B, C, D free) and the
+    log D-scale of every block at every grid frequency free (no rational fit: the controller
+    order does not depend on them), it solves the epigraph problem
+
+        min t  subject to  log σ̄(D_l(ω_k) F_l(P, K)(jω_k) D_r(ω_k)⁻¹) ≤ t  for every ω_k
+
+    by SLSQP with exact gradients (∂σ̄ = Re uᴴ D_l dM D_r⁻¹ v, dM = P12 (I − K P22)⁻¹ dK
+    (I − P22 K)⁻¹ P21), each parameter of K held in a box of ±``box`` (relative) around the
+    round's start. After each round the loop is checked (stable, ``extra_stable`` if given) and
+    µ recomputed with optimal scales; a round is accepted only if µ falls, otherwise the box
+    is halved.
+
+    Parameters
+    ----------
+    P : StateSpace, the generalised plant (inputs [w; u], outputs [z; y]).
+    K : StateSpace, a stabilising start (e.g. D-K's best controller), diagonalisable A.
+    blocks : µ-structure of F_l(P, K); omega : grid (rad/s) on which µ is minimised; use one
+        denser than the design grid and check the result on an independent one.
+    rounds, box, maxiter : SLSQP rounds, trust box, iterations per round.
+    tune_poles : also move K's poles (else A is kept).
+
+    Returns (K, mu): the polished controller (or the start unchanged if no round lowered µ)
+    and its µ bound on ``omega``.
+    """
+    P = as_statespace(P)
+    w = check_omega(omega)
+    K = as_statespace(K, "K")
+    if K.ninputs != nmeas or K.noutputs != ncon:
+        raise ValueError(
+            f"K must have {nmeas} inputs and {ncon} outputs, has {K.ninputs} and {K.noutputs}"
+        )
+    nz, nw = P.noutputs - nmeas, P.ninputs - ncon
+    blocks = check_blocks(blocks, nz, nw)
+    if not isinstance(rounds, (int, np.integer)) or rounds < 1:
+        raise ValueError(f"rounds must be a positive integer, got {rounds!r}")
+    if not (np.isfinite(box) and box > 0):
+        raise ValueError(f"box must be a positive relative step, got {box!r}")
+    if not isinstance(maxiter, (int, np.integer)) or maxiter < 1:
+        raise ValueError(f"maxiter must be a positive integer, got {maxiter!r}")
+    if not _loop_stable(P, K, nmeas, ncon):
+        raise ValueError("the start controller does not stabilise P")
+    pr = _SSProblem(P, K, blocks, w, nmeas, ncon, tune_poles)
+    th = pr.theta0.copy()
+    mu, d = mu_upper_bound(pr.closed(th), blocks)
+    best_th, best_peak = th, float(mu.max())
+    nb1, nth = pr.nb - 1, pr.nth
+    rows = np.arange(pr.nw)
+
+    cache = {}
+
+    def evaluate(z):  # SLSQP asks for the constraint and its Jacobian at the same points
+        key = z.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = pr.eval(z[:nth], z[nth : nth + pr.nw * nb1].reshape(pr.nw, nb1))
+        return cache[key]
+
+    def cons(z):
+        return z[-1] - evaluate(z)[0]
+
+    def cons_jac(z):
+        _, gth, gx = evaluate(z)
+        J = np.zeros((pr.nw, z.size))
+        J[:, :nth] = -gth
+        for k in range(nb1):
+            J[rows, nth + rows * nb1 + k] = -gx[:, k]
+        J[:, -1] = 1.0
+        return J
+
+    def obj_grad(z):
+        g = np.zeros_like(z)
+        g[-1] = 1.0
+        return g
+
+    x = np.log(d[:, :-1])
+    for _ in range(rounds):
+        z0 = np.concatenate([th, x.ravel(), [np.log(best_peak)]])
+        scale = np.maximum(np.abs(th), 1e-3 * np.max(np.abs(th)))
+        lb = np.concatenate([th - box * scale, x.ravel() - 3.0, [-np.inf]])
+        ub = np.concatenate([th + box * scale, x.ravel() + 3.0, [np.inf]])
+        r = minimize(
+            lambda z: z[-1],
+            z0,
+            jac=obj_grad,
+            method="SLSQP",
+            bounds=list(zip(lb, ub)),
+            constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
+            options={"maxiter": maxiter, "ftol": 1e-10},
+        )
+        th_new = r.x[:nth]
+        cand = pr.ss(th_new)
+        ok = _loop_stable(P, cand, nmeas, ncon) and (extra_stable is None or extra_stable(cand))
+        if ok:
+            mu_c, d_c = mu_upper_bound(pr.closed(th_new), blocks)
+            ok = float(mu_c.max()) < best_peak * (1 - 1e-5)
+        if not ok:
+            box /= 2.0
+            continue
+        th, mu, best_peak, best_th = th_new, mu_c, float(mu_c.max()), th_new
+        x = np.log(d_c[:, :-1])
+    return pr.ss(best_th), mu
