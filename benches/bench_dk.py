@@ -12,7 +12,9 @@ the repeats), closed-loop stability, and µ of the final loop by SLICOT AB13MD o
 denser than the design grid. dkpy's µ is its LMI bisection (``SsvLmiBisection``, cvxpy) on the
 design grid; it returns the last iterate's controller. Without dkpy the pms rows are printed
 alone. ``--piezo`` adds the piezo design (``design_feedback(PMSModel.paper())``) with its D-K
-history.
+history. The aircraft row ends with the joint K–D polish of the best D-K controller
+(``dk_iteration(polish=True)``, :func:`pms.synthesis.polish.polish_statespace`); the
+distillation row without it (it gains < 1e-4 there and costs ≈ 4 s of the 10 s budget).
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ CASES = {
         2,
         AIRCRAFT_BLOCKS,
         aircraft_omega,
-        {"gamma_rel": 1.0001, "gamma_tol": 5e-5, "stall_tol": 5e-5, "max_iter": 15},
+        {"gamma_rel": 1.0001, "gamma_tol": 5e-5, "stall_tol": 5e-5, "max_iter": 15, "polish": True},
         "dkpy docs 0.9824 (Mackenroth §14.1, 4th-order scales, LMI H∞ step)",
     ),
 }
@@ -116,8 +118,10 @@ def run_pms(name, repeats, d_order=4, extra=None):
             f"→ γ {h['next_gamma']:.4f}  D orders {h['d_orders']}  K {h['order']} states  "
             f"{h['seconds']:.2f} s"
         )
+    dk_mu = min(h["mu_peak"] for h in res.history if not h["step"].startswith("polish"))
     print(
-        f"    best µ {res.mu_peak:.4f} after {res.iterations} iterations ({res.stop_reason}); "
+        f"    D-K µ {dk_mu:.4f}; best µ {res.mu_peak:.4f} after {res.iterations} iterations "
+        f"({res.stop_reason}{', then the K–D polish' if kw.get('polish') else ''}); "
         f"K {res.K.nstates} states; stable {stable(P, res.K, nmeas, ncon)}; AB13MD µ on "
         f"{dense.size} points {ab13md_peak(P, res.K, blocks, dense, nmeas, ncon):.4f}; "
         f"{spread(times)}"

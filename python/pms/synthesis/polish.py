@@ -525,13 +525,18 @@ def polish_statespace(
     nb1, nth = pr.nb - 1, pr.nth
     rows = np.arange(pr.nw)
 
+    # SLSQP variables: z = [δ (K's parameters θ = θ_round + δ, |δ_i| ≤ box·|θ_i|), the free
+    # log-scales x at every frequency, t]. (Normalising δ by |θ| was tried: SLSQP then moves
+    # the small parameters too far and the rounds fail on the aircraft case.)
     cache = {}
+    rnd = {}
 
     def evaluate(z):  # SLSQP asks for the constraint and its Jacobian at the same points
         key = z.tobytes()
         if key not in cache:
             cache.clear()
-            cache[key] = pr.eval(z[:nth], z[nth : nth + pr.nw * nb1].reshape(pr.nw, nb1))
+            th_z = rnd["th"] + z[:nth]
+            cache[key] = pr.eval(th_z, z[nth : nth + pr.nw * nb1].reshape(pr.nw, nb1))
         return cache[key]
 
     def cons(z):
@@ -551,12 +556,20 @@ def polish_statespace(
         g[-1] = 1.0
         return g
 
+    def track(z):
+        # SLSQP may end on an infeasible iterate: keep the best bound actually visited
+        peak = float(np.max(evaluate(z)[0]))
+        if peak < rnd["best"][0]:
+            rnd["best"] = (peak, z.copy())
+
     x = np.log(d[:, :-1])
     for _ in range(rounds):
-        z0 = np.concatenate([th, x.ravel(), [np.log(best_peak)]])
+        rnd["th"] = th
         scale = np.maximum(np.abs(th), 1e-3 * np.max(np.abs(th)))
-        lb = np.concatenate([th - box * scale, x.ravel() - 3.0, [-np.inf]])
-        ub = np.concatenate([th + box * scale, x.ravel() + 3.0, [np.inf]])
+        z0 = np.concatenate([np.zeros(nth), x.ravel(), [np.log(best_peak)]])
+        rnd["best"] = (np.log(best_peak), z0)
+        lb = np.concatenate([-box * scale, x.ravel() - 3.0, [-np.inf]])
+        ub = np.concatenate([box * scale, x.ravel() + 3.0, [np.inf]])
         r = minimize(
             lambda z: z[-1],
             z0,
@@ -565,16 +578,24 @@ def polish_statespace(
             bounds=list(zip(lb, ub)),
             constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
             options={"maxiter": maxiter, "ftol": 1e-10},
+            callback=track,
         )
-        th_new = r.x[:nth]
-        cand = pr.ss(th_new)
-        ok = _loop_stable(P, cand, nmeas, ncon) and (extra_stable is None or extra_stable(cand))
-        if ok:
-            mu_c, d_c = mu_upper_bound(pr.closed(th_new), blocks)
-            ok = float(mu_c.max()) < best_peak * (1 - 1e-5)
+        # candidates: where SLSQP ended and the best bound it visited; each is judged by its
+        # honestly recomputed µ (optimal scales) on a stable loop
+        ok = False
+        for zc in (r.x, rnd["best"][1]):
+            th_c = th + zc[:nth]
+            cand = pr.ss(th_c)
+            if not _loop_stable(P, cand, nmeas, ncon) or (
+                extra_stable is not None and not extra_stable(cand)
+            ):
+                continue
+            mu_c, d_c = mu_upper_bound(pr.closed(th_c), blocks)
+            if float(mu_c.max()) < best_peak * (1 - 1e-5):
+                ok = True
+                mu, best_peak, best_th, d_new = mu_c, float(mu_c.max()), th_c, d_c
         if not ok:
             box /= 2.0
             continue
-        th, mu, best_peak, best_th = th_new, mu_c, float(mu_c.max()), th_new
-        x = np.log(d_c[:, :-1])
+        th, x = best_th, np.log(d_new[:, :-1])
     return pr.ss(best_th), mu
