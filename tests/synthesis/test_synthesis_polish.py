@@ -136,3 +136,16 @@ def test_statespace_polish_bad_input(aircraft_hinf):
         polish_statespace(P, K, AIRCRAFT_BLOCKS, w, box=-1.0, **kw)
     with pytest.raises(ValueError, match="omega"):
         polish_statespace(P, K, AIRCRAFT_BLOCKS, [], **kw)
+
+
+def test_statespace_polish_holds_poles_below_the_grid(problem):
+    """On the SISO piezo problem (K's integrator-like pole at ≈ −1e-4 rad/s, below the grid's
+    0.1 rad/s) the polish lowers µ and leaves that pole exactly where it was."""
+    P, K = problem
+    slow = lambda k: np.min(np.abs(np.linalg.eigvals(np.asarray(k.A))))
+    assert slow(K) < W.min()
+    mu0 = closed_loop_mu(P, K, PIEZO_BLOCKS, W)[0].max()
+    Kp, mu = polish_statespace(P, K, PIEZO_BLOCKS, W, nmeas=1, ncon=1, rounds=1, maxiter=15)
+    assert mu0 == pytest.approx(1.453, abs=2e-3)
+    assert mu.max() < 1.2  # achieved 1.175
+    assert slow(Kp) == pytest.approx(slow(K), rel=1e-9)

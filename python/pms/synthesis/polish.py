@@ -370,6 +370,15 @@ class _SSProblem:
         self.theta0 = np.concatenate(pa + [B.ravel(), C.ravel(), D.ravel()])
         self.npole = (n + self.iw.size) if tune_poles else 0
         self.nth = self.theta0.size
+        # poles slower than the grid's lowest frequency are held: the grid cannot see where
+        # they are (moving an integrator-like pole would be judged on its gain alone)
+        self.held = np.zeros(self.nth, bool)
+        if tune_poles:
+            mag = np.abs(np.diag(self.A0)).copy()
+            for p in self.iw:
+                mag[p] = mag[p + 1] = np.hypot(self.A0[p, p], self.A0[p, p + 1])
+            self.held[:n] = mag < w.min()
+            self.held[n : self.npole] = mag[self.iw] < w.min()
 
     def split(self, th):
         n, m, c = self.n, self.nmeas, self.ncon
@@ -496,7 +505,8 @@ def polish_statespace(
     blocks : µ-structure of F_l(P, K); omega : grid (rad/s) on which µ is minimised; use one
         denser than the design grid and check the result on an independent one.
     rounds, box, maxiter : SLSQP rounds, trust box, iterations per round.
-    tune_poles : also move K's poles (else A is kept).
+    tune_poles : also move K's poles (else A is kept); poles slower than ``omega.min()`` are
+        held either way (the grid cannot place them).
 
     Returns (K, mu): the polished controller (or the start unchanged if no round lowered µ)
     and its µ bound on ``omega``.
@@ -568,8 +578,9 @@ def polish_statespace(
         scale = np.maximum(np.abs(th), 1e-3 * np.max(np.abs(th)))
         z0 = np.concatenate([np.zeros(nth), x.ravel(), [np.log(best_peak)]])
         rnd["best"] = (np.log(best_peak), z0)
-        lb = np.concatenate([-box * scale, x.ravel() - 3.0, [-np.inf]])
-        ub = np.concatenate([box * scale, x.ravel() + 3.0, [np.inf]])
+        step = np.where(pr.held, 0.0, box * scale)
+        lb = np.concatenate([-step, x.ravel() - 3.0, [-np.inf]])
+        ub = np.concatenate([step, x.ravel() + 3.0, [np.inf]])
         r = minimize(
             lambda z: z[-1],
             z0,
