@@ -26,15 +26,17 @@ from pms.synthesis import (
 #: the shipped settings of each design: every weight stated. All three use w1 =
 #: paper_w1_rolloff(100) (the paper's 350π/(s + 1e-4) times a 2nd-order Butterworth at 100 Hz),
 #: w2 = the paper's 0.1 (s + 1000π)/(s + 10000π), wr = 0.1, wn = 1e-4, d weight 1, the sector
-#: for excursions ≥ 25 % (w_u = 0.290 on the paper model) and W_m = the stand-in. The reference
+#: for excursions ≥ 25 % (w_u = 0.290 on the paper model) and W_m = the stand-in; every design
+#: ends with the polish on the true three-block structure (``structure_polish``). The reference
 #: term gain·2ζω_r s/(s² + 2ζω_r s + ω_r²) is added to w1 for the reference-aware designs.
 DESIGNS = {
-    "paper": {"order": 4},
+    "paper": {"order": 4, "structure_polish": True},
     "ref20": {
         "reference_hz": 20.0,
         "reference_gain": 25.0,
         "reference_zeta": 0.002,
         "order": 7,
+        "structure_polish": True,
         "d_orders": (2,),
         "max_iter": 10,
         "dk_options": {"patience": 3},
@@ -44,6 +46,7 @@ DESIGNS = {
         "reference_gain": 20.0,
         "reference_zeta": 0.001,
         "order": 10,
+        "structure_polish": True,
         "d_orders": (2,),
         "max_iter": 10,
         "dk_options": {"patience": 3},
@@ -83,6 +86,11 @@ def run(model, label: str, designs, order: int | None) -> None:
             f"D-K {d.dk_seconds:.1f} s, total {dt:.1f} s; RP proven "
             f"{d.robust_performance_proven}, RS proven {d.robust_stability_proven}"
         )
+        sp = d.structure_polish_mu
+        if sp:
+            print(
+                f"    structure polish (3 blocks, its grid): µ {sp['before']:.4f} → {sp['after']:.4f}"
+            )
         if s["proof_notes"]:
             print(f"    why not: {s['proof_notes']}")
 

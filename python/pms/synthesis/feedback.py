@@ -23,7 +23,7 @@ from .hinf import as_statespace, hinf, lft_lower
 from .interconnection import PIEZO_BLOCKS, piezo_blocks, piezo_plant
 from .model_error import design_G, model_error_bound
 from .mu import mu_upper_bound
-from .polish import polish_controller
+from .polish import polish_controller, polish_statespace
 from .reduce import reduce
 from .sector import HysteresisGain, hysteresis_gain
 from .weights import paper_w1, paper_w2, reference_weight
@@ -81,6 +81,7 @@ class FeedbackDesign:
     proof_notes: list = field(default_factory=list)
     seconds: float = float("nan")
     dk_seconds: float = float("nan")
+    structure_polish_mu: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
         """The design's figures for a report: γ, robust-performance µ, method, design margins
@@ -270,6 +271,7 @@ def design_feedback(
     omega_proof=None,
     cover: bool = True,
     dk_options: dict | None = None,
+    structure_polish: bool = False,
 ) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -330,6 +332,13 @@ def design_feedback(
     of weight |W_c| ≥ w_u + (1 + w_u)|W_m| (D-K on the two scalar blocks of one SISO loop does
     not converge: their optimal scales are nearly degenerate), and the proof is µ of the true
     three-block ``P``. ``dk_options`` go to :func:`dk_iteration` (e.g. ``{"patience": 3}``).
+    With ``structure_polish`` (and a model error) the polished K is then polished once more on
+    the true three-block ``P`` (:func:`~pms.synthesis.polish.polish_statespace`: K's poles and
+    B, C, D with every block's D-scale free at each of 450 frequencies, 0.001 Hz – 1 MHz, plus
+    61 in ±3 % of ``reference_hz``; order kept), which removes the cover's conservatism; a step
+    is accepted only if the loop stays stable for every slope (as above), the robust-stability
+    µ stays below max(0.8, its value before) and the sampled loop stays stable over
+    ``sampled_gains``. ``structure_polish_mu`` records µ on that grid before and after.
 
     Proof (every design): ``mu_check`` is the µ bound of F_l(P, K) on ``omega_check``, a grid
     independent of the design and polish grids (0.001 Hz – 1 MHz, 3001 points shifted off theirs,
@@ -442,6 +451,12 @@ def design_feedback(
         mu = closed_loop_mu(Ps, K, sblocks, omega_check)[0]
     else:
         mu = np.full(len(omega_check), np.inf)
+    sp_log = {}
+    if structure_polish and W_m is not None and np.isfinite(mu.max()) and _stable_loop(P, K):
+        K, sp_log = _structure_polish(
+            P, K, blocks, reference_hz, G_full, gains, model, hg.k_h, fs, sampled_gains, rs_mu
+        )
+        mu = closed_loop_mu(Ps, K, sblocks, omega_check, check_stability=False)[0]
     mu_full = float(
         closed_loop_mu(Ps, K_full, sblocks, omega_check, check_stability=False)[0].max()
     )
@@ -537,12 +552,37 @@ def design_feedback(
         proof_notes=notes,
         seconds=time.perf_counter() - t_start,
         dk_seconds=dk_seconds,
+        structure_polish_mu=sp_log,
     )
     if require_proof and not (rp and rsp and sampled["all_stable"]):
         err = DesignInfeasible("design_feedback: the requirement is not met: " + "; ".join(notes))
         err.design = design  # the unproven design, for inspection
         raise err
     return design
+
+
+def _structure_polish(P, K, blocks, reference_hz, G_full, gains, model, k_h, fs, sgains, rs_mu):
+    """``structure_polish`` of :func:`design_feedback`: (K, {"before": µ, "after": µ})."""
+    w = np.logspace(np.log10(2 * np.pi * 1e-3), np.log10(2 * np.pi * 1e6), 450)
+    if reference_hz is not None:
+        w = np.sort(np.append(w, 2 * np.pi * reference_hz * np.linspace(0.97, 1.03, 61)))
+    rs_cap = max(0.8, float(rs_mu(K, w, P).max()))
+
+    def acceptable(Kc):
+        return (
+            all(_feedback_stable(G_full, Kc, k) for k in gains)
+            and float(rs_mu(Kc, w, P).max()) <= rs_cap
+            and _sampled_check(model, Kc, k_h, fs, sgains, reference_hz)["all_stable"]
+        )
+
+    before = float(closed_loop_mu(P, K, blocks, w)[0].max())
+    try:
+        K, mu = polish_statespace(
+            P, K, blocks, w, nmeas=1, ncon=1, rounds=2, extra_stable=acceptable
+        )
+    except ValueError:  # e.g. a defective controller A: keep K
+        return K, {"before": before, "after": before}
+    return K, {"before": before, "after": float(mu.max())}
 
 
 def _feedback_stable(G, K, k: float) -> bool:
