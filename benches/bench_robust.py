@@ -45,7 +45,7 @@ DESIGNS = {
         "reference_hz": 600.0,
         "reference_gain": 20.0,
         "reference_zeta": 0.001,
-        "order": 10,
+        "order": 8,  # with the structure polish; without it 10 were needed (8: µ 1.0245)
         "structure_polish": True,
         "d_orders": (2,),
         "max_iter": 10,

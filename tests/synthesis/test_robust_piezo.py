@@ -140,15 +140,16 @@ def test_member_with_standin_model_error():
 
 #: the shipped reference-aware settings (benches/bench_robust.py DESIGNS)
 REF = {
-    20.0: {"reference_gain": 25.0, "reference_zeta": 0.002, "order": 7},
-    600.0: {"reference_gain": 20.0, "reference_zeta": 0.001, "order": 10},
+    20.0: {"reference_gain": 25.0, "reference_zeta": 0.002, "order": 7, "structure_polish": True},
+    600.0: {"reference_gain": 20.0, "reference_zeta": 0.001, "order": 8, "structure_polish": True},
 }
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("f_ref, mu_max", [(20.0, 0.87), (600.0, 0.99)])
+@pytest.mark.parametrize("f_ref, mu_max", [(20.0, 0.83), (600.0, 0.93)])
 def test_reference_aware_with_model_error_is_proven(model, W_m, f_ref, mu_max):
-    """≈ 35 s each under load. Achieved: 20 Hz µ 0.855 (7 states), 600 Hz µ 0.977 (10)."""
+    """≈ 2 min each under load. Achieved with the structure polish: 20 Hz µ 0.8074 (7 states;
+    0.855 without it), 600 Hz µ 0.9127 (8 states; without it 8 states gave 1.0245)."""
     d = design_feedback(
         model,
         model_error=W_m,
@@ -165,3 +166,30 @@ def test_reference_aware_with_model_error_is_proven(model, W_m, f_ref, mu_max):
     assert d.sampled_gain_range_stable
     assert d.K.nstates <= REF[f_ref]["order"]
     assert d.summary()["S_at_reference"] == pytest.approx(d.S_at_reference)
+
+
+@pytest.mark.slow
+def test_structure_polish_proves_the_paper_like_600hz_design():
+    """The paper-like member's 600 Hz reference-aware design at 10 states: the cover-structure
+    design has proof µ 1.0129 (not proven); the polish on the true three-block P takes it to
+    0.8786 (≈ 2 min under load). Its log says what it gained on its own grid."""
+    stage = pms.benches.named()["paper_like"].stage
+    f, e = standin_model_error(stage)
+    W = model_error_bound(f, e, order=3)
+    d = design_feedback(
+        stage,
+        model_error=W,
+        w1=paper_w1_rolloff(100.0),
+        reference_hz=600.0,
+        d_orders=(2,),
+        max_iter=10,
+        dk_options={"patience": 3},
+        **{**REF[600.0], "order": 10},
+    )
+    sp = d.structure_polish_mu
+    assert sp["before"] == pytest.approx(1.0129, abs=5e-3)
+    assert sp["after"] < 0.90  # achieved 0.8743 on its grid
+    assert d.mu_check_peak < 0.90  # achieved 0.8786 on the independent grid
+    assert d.robust_performance_proven and d.robust_stability_proven
+    assert d.S_at_reference <= 0.05 and d.sampled_gain_range_stable
+    assert d.K.nstates == 10
