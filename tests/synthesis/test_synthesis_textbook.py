@@ -5,7 +5,7 @@ Achieved here (2 shared cores, default D-K settings unless stated): distillation
 8 iterations (the 8th only analyses the K the stall rule left pending), ≈ 6 s on an idle
 machine (book: 0.974; target ≤ 0.98 in ≤ 10 s); aircraft: D-K with γ_rel = 1.0001 stops at
 its fixed point 0.9755 (µ flat over the grid), the final joint K–D polish (``polish=True``)
-takes it to 0.9720 (dkpy's documentation: 0.9824; target ≤ 0.975).
+takes it to 0.9711 (dkpy's documentation: 0.9824; target ≤ 0.975).
 """
 
 import time
@@ -30,7 +30,7 @@ from pms.synthesis.textbook import (
 from slycot import ab13md
 
 DIST_MU = 0.9750  # achieved by the D-K below; the assertions allow the stated margins
-AIR_MU = 0.9720  # after the polish; D-K alone: 0.9755
+AIR_MU = 0.9711  # after the polish; D-K alone: 0.9755
 STEPS = {"fit", "fit (order cap)", "fit (same order)", "fit x2", "fit x4", "gradient", "final"}
 
 
@@ -197,9 +197,9 @@ def test_dk_history_reports_every_step(distillation):
 
 def test_aircraft_dk_beats_the_published_result(aircraft):
     """Mackenroth §14.1 (dkpy's documentation: µ = 0.9824 with 4th-order scales; target
-    ≤ 0.975): D-K reaches its fixed point 0.9755, the polish 0.9720, confirmed by AB13MD on
+    ≤ 0.975): D-K reaches its fixed point 0.9755, the polish 0.9711, confirmed by AB13MD on
     600 points (the 7 × 8 block padded to 8 × 8). Margin 0.002 (run-to-run spread of the
-    SLSQP polish seen: 0.9717–0.9720)."""
+    SLSQP polish seen: 0.9711–0.9720)."""
     P, res = aircraft
     assert P.nstates == 20 and (P.ninputs, P.noutputs) == (11, 15)
     dk = [e for e in res.history if not e["step"].startswith("polish")]
