@@ -300,9 +300,10 @@ def design_feedback(
       reference_gain, reference_zeta) asks |S(j2π·reference_hz)| ≤ 1/reference_gain (default
       25: ≤ 0.04). The term is narrow (ζ = 0.002, a ±0.2 % band): an internal model of a known
       sine, not a wide-band demand that would fight the 792 Hz resonance next to it. Robust
-      performance against this weight is not reachable with ≤ 4 states (µ ≈ 1.4 on the paper
-      model); what is kept is robust stability (``robust_stability["mu_peak"]`` < 1) and the
-      loop's stability over the slope range. Discretise such a K with ``prewarp_hz`` =
+      performance against this weight is not reachable with ≤ 4 states: on the paper model
+      with the stand-in W_m the reductions of K_full to 4 (600 Hz) or 4–5 (20 Hz) states do
+      not stabilise the loop; proven are 20 Hz with 7 states (µ 0.807 with
+      ``structure_polish``) and 600 Hz with 8 (µ 0.913; 10 without the structure polish). Discretise such a K with ``prewarp_hz`` =
       reference_hz (Tustin moves 600 Hz by 2 Hz at 20 kHz otherwise, more than the band).
 
     The design uses ``model.G_ev()`` (no creep; the creep is a slow ≈10 % gain change with unity
