@@ -15,6 +15,9 @@ if [ "$mode" != "--slow" ]; then
     cargo build -p pms-core --no-default-features
 fi
 echo "== pytest"
+# One BLAS thread: the suite's matrices are small, and threads fighting over them on a shared
+# two-core machine made the aircraft µ fixture 6× slower (101 s vs 17 s).
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}" OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 case "$mode" in
     fast) python -m pytest ;;
     --slow) python -m pytest -m slow ;;

@@ -7,8 +7,15 @@ so one instance per session is safe to share.
 
 from __future__ import annotations
 
-import pms
-import pytest
+import os
+
+# One BLAS thread when pytest is run directly too (scripts/test.sh sets it as well): set before
+# numpy is first imported, small matrices, a shared two-core machine.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import pms  # noqa: E402
+import pytest  # noqa: E402
 
 
 @pytest.fixture(scope="session")
