@@ -14,8 +14,8 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import pms  # noqa: E402
-import pytest  # noqa: E402
+import pms
+import pytest
 
 
 @pytest.fixture(scope="session")
