@@ -86,6 +86,10 @@ class Report:
         return str(self.bench.get("name", "bench"))
 
 
+#: K orders of the designs with the identified model error (``model_error=True``), by reference
+#: frequency (None: the paper's weights): the fewest that prove µ < 1 on the paper model.
+ROBUST_ORDERS: dict[float | None, int] = {None: 4, 20.0: 7, 600.0: 8}
+
 #: Trials of the learning rows (the issue's budget: ≤ 20).
 LEARNING_TRIALS = 20
 
@@ -190,8 +194,11 @@ def reproduce(
     model, model_note, ident_info, ident = _design_model(bench, fs, seed, identify, say)
     syn_opts = dict(synthesis_options or {})
     if model_error and ident is not None and getattr(ident, "W_m", None) is not None:
-        # the identification's bound on its own linear-part error goes into the structure
+        # the identification's bound on its own linear-part error goes into the structure;
+        # the final K polished on that three-block structure (what proves the designs of
+        # benches/bench_robust.py)
         syn_opts.setdefault("model_error", ident.W_m)
+        syn_opts.setdefault("structure_polish", True)
 
     # One synthesis per distinct weight set, shared by every controller that uses it.
     feedback_cache: dict[float | None, Any] = {}
@@ -203,8 +210,13 @@ def reproduce(
                 "paper weights" if reference_hz is None else f"reference-aware, {reference_hz:g} Hz"
             )
             say(f"designing the H∞ feedback ({method}, {what}) ...")
+            opts = dict(syn_opts)
+            if "model_error" in opts and "order" not in opts:
+                # µ < 1 with the model error needs these K orders (benches/bench_robust.py:
+                # 4 states give µ = ∞ or an unstable reduction for the reference-aware ones)
+                opts["order"] = ROBUST_ORDERS.get(reference_hz, ROBUST_ORDERS[None])
             feedback_cache[reference_hz] = synthesis.design_feedback(
-                model, method=method, reference_hz=reference_hz, **syn_opts
+                model, method=method, reference_hz=reference_hz, **opts
             )
         return feedback_cache[reference_hz]
 
