@@ -86,21 +86,18 @@ def fast_response(p: dict, f, fs: float | None) -> np.ndarray:
     """G_f at f Hz: ZOH-sampled at fs (or continuous with fs=None), delay included."""
     f = np.atleast_1d(np.asarray(f, float))
     A, B, C = _fast_ss(p)
-    n = A.shape[0]
+    # Modal form A = V Λ V⁻¹ (distinct poles: the lag and the pairs): residues r_i of C(sI−A)⁻¹B
+    lam, V = np.linalg.eig(A)
+    r = (C @ V) * np.linalg.solve(V, B.astype(complex))
     if fs is None:
-        z = 2j * np.pi * f
-        Ad, Bd = A, B
+        z, pole = 2j * np.pi * f, lam
     else:
+        # the exact ZOH of a simple pole: r/(s − λ) → r (e^{λT} − 1)/λ / (z − e^{λT})
         T = 1.0 / fs
-        E = scipy.linalg.expm(np.block([[A, B[:, None]], [np.zeros((1, n + 1))]]) * T)
-        Ad, Bd = E[:n, :n], E[:n, n]
+        pole = np.exp(lam * T)
+        r = r * np.expm1(lam * T) / lam
         z = np.exp(2j * np.pi * f * T)
-    # (zI − A)⁻¹ B through the eigen-decomposition (n ≤ 9, well separated poles)
-    lam, V = np.linalg.eig(Ad)
-    Vi_B = np.linalg.solve(V, Bd.astype(complex))
-    CV = C @ V
-    h = (CV * Vi_B)[None, :] / (z[:, None] - lam[None, :])
-    h = h.sum(axis=1)
+    h = (r[None, :] / (z[:, None] - pole[None, :])).sum(axis=1)
     return h * np.exp(-2j * np.pi * f * p.get("delay", 0.0))
 
 

@@ -56,9 +56,9 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
-import pms
 from pms import _checks
 from pms.errors import IdentificationError
+from pms.identify import density as density_mod
 from pms.identify import disturbance as disturbance_mod
 from pms.identify import joint, signals
 from pms.identify import preisach as preisach_mod
@@ -80,6 +80,22 @@ __all__ = [
 ]
 
 MAX_BENCH_TIME = 600.0  # s
+#: Cells of the fine uniform grid the density basis lives on (0.7 V for a 140 V range).
+DEFAULT_CELLS = 200
+_SMOOTHNESS_GRID = (1e-4, 1e-3, 1e-2)
+_OPERATING_WEIGHT = 6.0  # the operating kind weighs more than the reversal curves
+#: The slow copy of the operating record plays this many times slower (≤ 75 Hz for 1.5 kHz).
+SLOW_FACTOR = 20
+_FAST_ROWS = False  # Γ̂ also on the fast operating record deconvolved by Ĝ
+_ORDER = (
+    "creep",
+    "multisine",
+    "forc",
+    "triangles",
+    "operating_slow",
+    "operating",
+    "operating_check",
+)
 
 
 @dataclass(frozen=True)
@@ -178,9 +194,14 @@ def identification_plan(
     ex["operating_check"] = signals.operating(
         fs, u_min=u_min, u_max=u_max, periods=check_periods, seed=11, **op
     )
+    # the fitted operating record's move and first (transient) period, SLOW_FACTOR times slower: the same
+    # minor loops, measured quasi-statically (Γ̂ without leaning on Ĝ at high frequency)
+    fast = ex["operating"]
+    head = dataclasses.replace(fast, u=fast.u[: fast.info["start"]])
+    ex["operating_slow"] = signals.stretched(head, SLOW_FACTOR, name="operating_slow")
     parts, offsets, pos = [], {}, 0
     last = u_min
-    for name in ("creep", "multisine", "forc", "triangles", "operating", "operating_check"):
+    for name in _ORDER:
         e = ex[name]
         if e.u[0] != last:
             link = _link(last, e.u[0], fs, speed)
@@ -407,36 +428,77 @@ def _deconvolved(plan, y_c, x_g, name, which, p, f_deconv):
     return a, n_per, np.fft.irfft(V, n_per)
 
 
-def _hysteresis_rows(u, v, start, stop, n, u_min, u_max, per_cell=2, keep_from=None):
-    """Basis rows and targets of a fresh operator on u[start:stop] read against v (aligned
-    with u[start:stop]); rows before ``keep_from`` (relative) are dropped."""
+@dataclass
+class _Rows:
+    """Regression rows of one experiment for Γ̂: the sample indices (absolute), the columns
+    [Γ_k(u), 1] of the density basis and the offset there (fresh operator from the experiment's
+    start) and their Gram matrix, all computed once; the target is set per alternation."""
+
+    idx: np.ndarray
+    cols: np.ndarray
+    gram: np.ndarray
+    weight: float = 1.0
+
+
+def _deconvolved_record(y_c, a, b, p, fs, f_max=500.0, pad=4000):
+    """y_c[a:b] deconvolved by G_f (FFT division up to ``f_max``, nothing kept above) over a
+    segment padded by ``pad`` neighbouring samples each side (the circular wrap stays in the
+    pads). The straight line through the segment's ends is taken out first and put back read
+    the DC group delay later (the exact inverse of G_f on a ramp).
+
+    For the slow copy of the operating record (lines ≤ 75 Hz): 500 Hz keeps the corners of
+    Γ's output at the reversals (target error 7 nm RMS noise-free on narrow_density) without
+    amplifying the sensor noise where |G_f| falls (to 2 kHz the noise reaches 1 µm RMS)."""
+    lo, hi = max(0, a - pad), min(y_c.size, b + pad)
+    seg = np.asarray(y_c[lo:hi], float)
+    t = np.arange(seg.size)
+    slope = (seg[-1] - seg[0]) / (seg.size - 1)
+    line = seg[0] + slope * t
+    F = np.fft.rfft(seg - line)
+    f = np.fft.rfftfreq(seg.size, 1.0 / fs)
+    use = f <= f_max
+    V = np.zeros_like(F)
+    V[use] = F[use] / joint.fast_response(p, f[use], fs)
+    v = np.fft.irfft(V, seg.size) + line + slope * _delay_td(p, fs) * fs
+    return v[a - lo : b - lo]
+
+
+def _rows(basis, u, start, stop, per_cell, keep_from=None, weight=1.0) -> _Rows:
+    """Rows of a fresh operator on u[start:stop]: turning points plus ``per_cell`` samples per
+    grid cell crossed (exact for a rate-independent operator); those before the absolute
+    sample ``keep_from`` only set the memory."""
     uu = u[start:stop]
-    idx = preisach_mod.select_rows(uu, n, u_min, u_max, per_cell)
-    phi = pms.Preisach.basis(uu[idx], n, u_min, u_max, "linear")
+    idx = preisach_mod.select_rows(uu, basis.n, basis.u_min, basis.u_max, per_cell)
+    cols = basis.columns(uu[idx])
+    idx = idx + start
     if keep_from is not None:
         ok = idx >= keep_from
-        idx, phi = idx[ok], phi[ok]
-    return phi, v[idx] if keep_from is None else v[idx - keep_from]
+        idx, cols = idx[ok], cols[ok]
+    cols = np.hstack([cols, np.ones((idx.size, 1))])
+    return _Rows(idx, cols, weight**2 * (cols.T @ cols), weight)
 
 
-def _solve_weights(blocks, n, smoothness, u_min, u_max):
-    """NNLS of [Φ, ±1; λL] w = [v; 0] over stacked row blocks (Gram + Cholesky reduction)."""
-    phi = np.vstack([b[0] for b in blocks])
-    target = np.concatenate([b[1] for b in blocks])
-    m = phi.shape[1]
-    lam = smoothness * np.sqrt(np.mean(np.sum(phi**2, axis=0)))
-    L = preisach_mod._penalty(n) * lam if n > 1 and smoothness > 0 else np.zeros((0, m))
-    one = np.ones((phi.shape[0], 1))
-    A = np.block([[phi, one, -one], [L, np.zeros((L.shape[0], 2))]])
-    b = np.r_[target, np.zeros(L.shape[0])]
-    Gm = A.T @ A
+def _solve_weights(blocks, basis, smoothness, LtL, scale):
+    """NNLS of [C, ±1; λL] θ = [v; 0] over stacked row blocks ((rows, target) pairs) through
+    the Gram matrix and its Cholesky factor, so the solve is K × K however many rows
+    (λ = ``smoothness`` × ``scale``, the RMS column norm). Returns (Γ̂, θ, offset)."""
+    m = basis.size
+    G = sum(r.gram for r, _ in blocks)
+    g = sum(r.weight**2 * (r.cols.T @ t) for r, t in blocks)
+    # the offset as the difference of two non-negative columns
+    Gm = np.zeros((m + 2, m + 2))
+    Gm[: m + 1, : m + 1] = G
+    Gm[m + 1, :m] = Gm[:m, m + 1] = -G[m, :m]
+    Gm[m + 1, m + 1] = G[m, m]
+    Gm[m, m + 1] = Gm[m + 1, m] = -G[m, m]
+    Gm[:m, :m] += (smoothness * scale) ** 2 * LtL
+    gv = np.r_[g, -g[m]]
     Gm[np.diag_indices_from(Gm)] += 1e-10 * np.trace(Gm) / Gm.shape[0]
-    R = np.linalg.cholesky(Gm).T
-    rhs = scipy.linalg.solve_triangular(R, A.T @ b, trans="T")
-    sol, _ = scipy.optimize.nnls(R, rhs, maxiter=50 * A.shape[1])
-    w = np.zeros((n, n))
-    w[np.tril_indices(n)] = sol[:m]
-    return pms.Preisach(w, u_min, u_max, offset=float(sol[m] - sol[m + 1]), interpolation="linear")
+    R = scipy.linalg.cholesky(Gm)
+    rhs = scipy.linalg.solve_triangular(R, gv, trans="T")
+    sol, _ = scipy.optimize.nnls(R, rhs, maxiter=50 * (m + 2))
+    theta, offset = sol[:m], float(sol[m] - sol[m + 1])
+    return basis.operator(theta, offset), theta, offset
 
 
 def fit_recording(
@@ -457,9 +519,9 @@ def fit_recording(
     y = _checks.as_signal("y", y, min_len=u.size)
     if y.size != u.size:
         raise ValueError(f"y has {y.size} samples, the plan's input {u.size}")
-    n = 48 if n is None else int(n)
-    if n < 2:
-        raise ValueError("n must be at least 2 cells")
+    n = DEFAULT_CELLS if n is None else int(n)
+    if n < 8:
+        raise ValueError(f"n must be at least 8 cells, got {n}")
     reasons: list[str] = []
     u_min, u_max = plan.u_min, plan.u_max
 
@@ -529,18 +591,37 @@ def fit_recording(
     o_f, o_t = plan.offsets["forc"], plan.offsets["triangles"]
     n_f, n_t = plan.experiments["forc"].u.size, plan.experiments["triangles"].u.size
     idx_all = np.arange(u.size)
+    basis = density_mod.DensityBasis.make(n, u_min, u_max)
+    L = basis.penalty()
+    LtL = L.T @ L
+    # The rows and their basis columns depend on u only: computed once. Quasi-static reversal
+    # curves (fit) and decaying triangles (held out); one steady period of each operating
+    # record, its memory set by the record from its start (weighted up: the operating kind).
+    qs_fit = _rows(basis, u, o_f, o_f + n_f, 2)
+    qs_val = _rows(basis, u, o_t, o_t + n_t, 2)
+    per_rows = {}
+    for name in ("operating", "operating_check"):
+        a0, n_per, _ = _period_info(plan, name, "fit")
+        per_rows[name] = _rows(
+            basis, u, plan.offsets[name], a0 + n_per, 1, keep_from=a0, weight=_OPERATING_WEIGHT
+        )
 
-    def qs_rows(o, m, p):
-        td = _delay_td(p, fs)
-        v = np.interp(idx_all[o : o + m] + td * fs, idx_all, y_c)
-        return _hysteresis_rows(u, v, o, o + m, n, u_min, u_max)
+    o_s, n_s = plan.offsets["operating_slow"], plan.experiments["operating_slow"].u.size
+    slow_rows = _rows(basis, u, o_s, o_s + n_s, 1, weight=_OPERATING_WEIGHT)
 
-    def periodic_rows(name, which, p, x_g, per_cell=1):
-        a, n_per, v = _deconvolved(plan, y_c, x_g, name, which, p, 1000.0)
-        o = plan.offsets[name]
-        stop = a + n_per
-        phi, t = _hysteresis_rows(u, v, o, stop, n, u_min, u_max, per_cell, keep_from=a - o)
-        return 6.0 * phi, 6.0 * t  # the operating kind weighs more than the reversal curves
+    def slow_target(p):
+        v = _deconvolved_record(y_c, o_s, o_s + n_s, p, fs)
+        return v[slow_rows.idx - o_s]
+
+    # λ relative to the RMS column norm of the reversal-curve rows (dimensionless smoothness)
+    col_scale = float(np.sqrt(np.mean(np.diag(qs_fit.gram)[:-1])))
+
+    def qs_target(r, p):
+        return np.interp(r.idx + _delay_td(p, fs) * fs, idx_all, y_c)
+
+    def periodic_target(name, p, x_g):
+        a0, _, v = _deconvolved(plan, y_c, x_g, name, "fit", p, 1000.0)
+        return v[per_rows[name].idx - a0]
 
     def gamma(H):
         H = H.copy()
@@ -556,30 +637,29 @@ def fit_recording(
         "modes": (),
         "delay": 0.0,
     }
-    lam_grid = (0.003, 0.01, 0.03) if smoothness is None else (float(smoothness),)
+    lam_grid = _SMOOTHNESS_GRID if smoothness is None else (float(smoothness),)
     H = None
     ff = None
     history = []
     H_prev = best_prev = None
     for it in range(iterations + 1):
         # Γ̂ with G_f fixed: quasi-static reversal curves (+ deconvolved periodic records)
-        fit_blocks = [qs_rows(o_f, n_f, p)]
-        val_blocks = [qs_rows(o_t, n_t, p)]
-        if H is not None:
+        fit_blocks = [(qs_fit, qs_target(qs_fit, p))]
+        val_blocks = [(qs_val, qs_target(qs_val, p))]
+        if H is not None:  # Ĝ from the joint fit now (the first, from u, is only a start)
+            fit_blocks.append((slow_rows, slow_target(p)))
             xg = gamma(H)
-            fit_blocks += [periodic_rows("operating", "fit", p, xg)]
-            val_blocks += [periodic_rows("operating_check", "fit", p, xg)]
+            if _FAST_ROWS:
+                fit_blocks.append((per_rows["operating"], periodic_target("operating", p, xg)))
+            r = per_rows["operating_check"]
+            val_blocks.append((r, periodic_target("operating_check", p, xg)))
         best = None
         for lam in lam_grid if (it == 0 or it == iterations) else (best_lam,):  # noqa: F821
-            Hc = _solve_weights(fit_blocks, n, lam, u_min, u_max)
+            Hc, theta, off = _solve_weights(fit_blocks, basis, lam, LtL, col_scale)
+            th = np.r_[theta, off]
             ve = np.sqrt(
                 np.mean(
-                    np.concatenate(
-                        [
-                            (Hc.offset + ph @ Hc.weights[np.tril_indices(n)] - t) ** 2
-                            for ph, t in val_blocks
-                        ]
-                    )
+                    np.concatenate([(r.weight * (r.cols @ th - t)) ** 2 for r, t in val_blocks])
                 )
             )
             if best is None or ve < best[0]:

@@ -39,6 +39,7 @@ __all__ = [
     "operating",
     "random_levels",
     "reversal_sequence",
+    "stretched",
 ]
 
 
@@ -431,4 +432,29 @@ def operating(
         fit=slice(a, u.size),
         validate=slice(a, u.size),
         info={"period": 1.0, "freqs": k.astype(float), "periods": periods, "start": a},
+    )
+
+
+def stretched(e: Experiment, factor: int, *, name: str | None = None) -> Experiment:
+    """``e`` played ``factor`` times slower: u linearly interpolated between its samples.
+
+    The sequence of input extrema is e's own (linear interpolation is monotone between
+    samples), so a rate-independent hysteresis produces the same outputs at the original
+    samples (every ``factor``-th sample); the dynamics, at ``factor`` times lower
+    frequencies, then matter little. Used to measure Γ on the operating kind's minor loops
+    quasi-statically. ``fit``/``validate`` cover the whole record.
+    """
+    factor = int(factor)
+    if factor < 1:
+        raise ValueError(f"stretch factor must be a positive integer, got {factor}")
+    k = np.arange((e.u.size - 1) * factor + 1) / factor
+    u = np.interp(k, np.arange(e.u.size), e.u)
+    whole = slice(0, u.size)
+    return Experiment(
+        name or f"{e.name}_slow",
+        u,
+        e.fs,
+        fit=whole,
+        validate=whole,
+        info={"factor": factor, "source": e.name},
     )
