@@ -86,6 +86,9 @@ _SMOOTHNESS_GRID = (1e-4, 1e-3, 1e-2)
 _OPERATING_WEIGHT = 6.0  # the operating kind weighs more than the reversal curves
 #: The slow copy of the operating record plays this many times slower (≤ 75 Hz for 1.5 kHz).
 SLOW_FACTOR = 20
+#: Creep pairs: the fewest whose held-out error is within this factor of the best (a pair too
+#: few leaves a slow drift that biases Γ̂'s offset by 0.2 µm on two_modes_disturbed).
+_CREEP_SLACK = 1.05
 _FAST_ROWS = False  # Γ̂ also on the fast operating record deconvolved by Ĝ
 _ORDER = (
     "creep",
@@ -576,10 +579,10 @@ def fit_recording(
         if not tried:
             c1 = cr(lin0, 3)  # raises the reason
         best = min(v.validation_error for _, v in tried)
-        k1, c1 = next((k, v) for k, v in tried if v.validation_error <= 1.25 * best + 2e-5)
+        k1, c1 = next((k, v) for k, v in tried if v.validation_error <= _CREEP_SLACK * best + 2e-5)
         reasons.append(
             f"creep: {k1} pairs, the fewest whose held-out down-step error "
-            f"({100 * c1.validation_error:.4f} %) is within 1.25× of the best "
+            f"({100 * c1.validation_error:.4f} %) is within {_CREEP_SLACK:g}× of the best "
             "(" + ", ".join(f"{k}: {100 * v.validation_error:.4f} %" for k, v in tried) + ")"
         )
     else:
