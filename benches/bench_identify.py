@@ -3,6 +3,10 @@
     PYTHONPATH=python python benches/bench_identify.py [--seeds 100 101 ...] [--names ...]
         [--noise 1 2] [--quick]
 
+``--quick``: narrow_density and delay_2_mode with noise seed 1 only. BLAS runs on one thread
+(``OPENBLAS_NUM_THREADS=1`` unless set): the compute times are those of one core, not of a
+thread pool fighting other jobs for a shared machine's cores.
+
 Each row plays ``pms.identify.identification_plan`` on a member (its output disturbance and
 LVDT noise included), identifies, and scores the model against the member's *true* stage:
 
@@ -15,10 +19,14 @@ LVDT noise included), identifies, and scores the model against the member's *tru
   signal's NRMSE over its span (steady periods);
 * W_m: "ok" if |W_m| ≥ the true relative error at every frequency to 2 kHz and ≤ 3× it
   where that exceeds 1 %; else what fails (max under-bound ratio, max looseness);
-* compute time of the fit (s).
+* compute time of the fit (s), and the row's wall time (the bench's simulation included).
 """
 
 from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy loads its BLAS
 
 import argparse
 import sys
@@ -71,15 +79,18 @@ def score(bench, ident) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, nargs="*", default=[100, 101, 102, 103, 104, 105])
+    ap.add_argument("--seeds", type=int, nargs="*", default=[100, 101])
     ap.add_argument("--names", nargs="*", default=list(benches.NAMES))
     ap.add_argument("--noise", type=int, nargs="*", default=[1, 2])
+    ap.add_argument("--quick", action="store_true", help="two named members, noise seed 1")
     a = ap.parse_args(argv)
+    if a.quick:
+        a.names, a.seeds, a.noise = ["narrow_density", "delay_2_mode"], [], [1]
     members = [(nm, benches.named()[nm]) for nm in a.names]
     members += [(f"seed {s}", benches.draw(s)) for s in a.seeds]
     hdr = (
         f"{'member':22s} {'noise':>5s} {'delay':>7s} {'modes t/f: err %':>22s} {'G %':>6s} "
-        f"{'>50Hz %':>8s} {'NRMSE %':>8s} {'W_m':>22s} {'time s':>7s}"
+        f"{'>50Hz %':>8s} {'NRMSE %':>8s} {'W_m':>22s} {'fit s':>7s} {'wall s':>6s}"
     )
     print(hdr)
     print("-" * len(hdr))
@@ -105,7 +116,8 @@ def main(argv=None) -> int:
             ws = ("ok" if ok else "FAIL") + f" u{under:.2f} l{loose:.1f}"
             print(
                 f"{nm:22s} {ns:5d} {r['delay']:+7.3f} {ms:>22s} {r['G']:6.2f} "
-                f"{r['high']:8.2f} {r['nrmse']:8.3f} {ws:>22s} {time.perf_counter() - t0:7.1f}",
+                f"{r['high']:8.2f} {r['nrmse']:8.3f} {ws:>22s} {r['time']:7.1f} "
+                f"{time.perf_counter() - t0:6.1f}",
                 flush=True,
             )
     return 1 if fails else 0

@@ -35,7 +35,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--u-min", type=float, default=None, help="input range low end (V)")
     p.add_argument("--u-max", type=float, default=None, help="input range high end (V)")
-    p.add_argument("--n", type=int, default=48, help="Preisach cells (48)")
+    p.add_argument("--n", type=int, default=None, help="Preisach grid cells (default 200)")
     p.add_argument(
         "--pairs", type=int, default=None, help="creep pairs (default: chosen 2-6 on held-out data)"
     )

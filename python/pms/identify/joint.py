@@ -287,9 +287,12 @@ def fit_fast(
         ub = np.full(v0.size, np.inf)
         lb[-1], ub[-1] = -0.5, 20.0
         v0[-1] = np.clip(v0[-1], -0.49, 19.9)
-        for i in range(nm):  # ζ of an extra mode in [1e-3, 0.5], ω within 0.5 … 0.45 fs
-            lb[6 + 2 * i], ub[6 + 2 * i] = np.log(1e-3), np.log(0.5)
-            lb[5 + 2 * i], ub[5 + 2 * i] = np.log(2 * np.pi * 200), np.log(2 * np.pi * 0.45 * fs)
+        # an extra mode is lightly damped (ζ in [1e-3, 0.2]) and inside the band of the lines
+        # (200 Hz … the top line): outside it a "mode" is only a lag fitted to the misfit
+        w_top = 2 * np.pi * min(0.45 * fs, float(f.max()))
+        for i in range(nm):
+            lb[6 + 2 * i], ub[6 + 2 * i] = np.log(1e-3), np.log(0.2)
+            lb[5 + 2 * i], ub[5 + 2 * i] = np.log(2 * np.pi * 200), np.log(w_top)
             v0[5 + 2 * i] = np.clip(v0[5 + 2 * i], lb[5 + 2 * i] + 1e-9, ub[5 + 2 * i] - 1e-9)
             v0[6 + 2 * i] = np.clip(v0[6 + 2 * i], lb[6 + 2 * i] + 1e-9, ub[6 + 2 * i] - 1e-9)
         sol = scipy.optimize.least_squares(
@@ -376,18 +379,29 @@ def _creep_resp(creep, f):
 
 
 # ------------------------------------------------------------------------------------ W_m
-def relative_error_lines(specs, p: dict, fs: float, creep=None, f_hi: float = 3000.0):
-    """(f, |Y/(Ĝ X) − 1|, its noise part σ) at the held-out lines with signal."""
+def relative_error_lines(
+    specs, p: dict, fs: float, creep=None, f_hi: float = 3000.0, *, complex_error: bool = False
+):
+    """(f, |Y/(Ĝ X) − 1|, its noise part σ) at the held-out lines with signal; with
+    ``complex_error`` the complex Y/(Ĝ X) − 1 instead of its magnitude."""
     f, X, Y, s = _lines(specs, 1.0, f_hi)
     hc = 1.0 if creep is None else _creep_resp(creep, f)
     gm = fast_response(p, f, fs) * X * hc
-    e = np.abs(Y / gm - 1.0)
+    e = Y / gm - 1.0
     sig = s / np.abs(gm)
-    return f, e, sig
+    return f, (e if complex_error else np.abs(e)), sig
 
 
 def uncertainty_weight(
-    f, e, sig, *, f_max: float = 2000.0, margin: float = 2.0, floor: float = 2e-3
+    f,
+    e,
+    sig,
+    *,
+    f_max: float = 2000.0,
+    margin: float = 2.0,
+    floor: float = 2e-3,
+    window: float = 1.15,
+    spread: float = 2.0,
 ) -> tuple[control.TransferFunction, np.ndarray, np.ndarray]:
     """A stable minimum-phase W_m(s) with |W_m(jω)| ≥ margin × the envelope of the relative
     error, the noise removed (√max(e² − σ², 0), then the RMS over log-frequency windows of
@@ -397,14 +411,28 @@ def uncertainty_weight(
     corners of a piecewise log-log upper envelope on a grid of one-third octaves; then scaled
     so that the bound holds on every line up to ``f_max``. Returns (W_m, f grid, envelope)."""
     f = np.asarray(f, float)
-    e2 = np.maximum(np.asarray(e) ** 2 - np.asarray(sig) ** 2, 0.0)
+    e = np.asarray(e)
+    sig = np.asarray(sig, float)
     grid = np.geomspace(max(1.0, f.min()), f_max * 1.25, 30)
     env = np.empty(grid.size)
     for i, g in enumerate(grid):
-        sel = np.abs(np.log(f / g)) < np.log(1.15)
-        if sel.sum() < 2:
+        sel = np.abs(np.log(f / g)) < np.log(window)
+        if sel.sum() < 3:
             sel = np.argsort(np.abs(np.log(f / g)))[:3]
-        env[i] = np.sqrt(np.mean(e2[sel]))
+        if np.iscomplexobj(e):
+            # G's error is smooth in frequency, the rest (Γ̂'s error at each line, noise) is
+            # not: the complex mean over the window estimates it, plus `spread` standard
+            # errors of that mean (from the scatter of the lines about it)
+            es = e[sel]
+            w = 1.0 / np.maximum(sig[sel], 1e-12) ** 2
+            w = w / w.sum()
+            m = np.sum(w * es)
+            scatter = np.sqrt(np.sum(w * np.abs(es - m) ** 2))
+            n_eff = 1.0 / np.sum(w**2)
+            env[i] = np.abs(m) + spread * scatter / np.sqrt(max(n_eff - 1.0, 1.0))
+        else:
+            e2 = np.maximum(np.abs(e[sel]) ** 2 - sig[sel] ** 2, 0.0)
+            env[i] = np.sqrt(np.mean(e2))
     env = np.maximum(margin * env, floor)
     # smooth in log-log by a running maximum over ±1 grid point before the realizable fit
     env_s = np.maximum.reduce([np.r_[env[1:], env[-1]], env, np.r_[env[0], env[:-1]]])

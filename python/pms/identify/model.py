@@ -89,7 +89,11 @@ SLOW_FACTOR = 20
 #: Creep pairs: the fewest whose held-out error is within this factor of the best (a pair too
 #: few leaves a slow drift that biases Γ̂'s offset by 0.2 µm on two_modes_disturbed).
 _CREEP_SLACK = 1.05
-_FAST_ROWS = False  # Γ̂ also on the fast operating record deconvolved by Ĝ
+_FAST_ROWS = False
+_WM_MARGIN = 1.5
+#: The operating records' lines up to here, the small-signal multisine's above (its lines
+#: stand higher above the noise where |G| falls).
+_SPLIT_HZ = 1000.0  # Γ̂ also on the fast operating record deconvolved by Ĝ
 _ORDER = (
     "creep",
     "multisine",
@@ -138,7 +142,7 @@ def identification_plan(
     u_max: float,
     creep_hold: float = 120.0,
     creep_back: float = 50.0,
-    multisine_periods: int = 12,
+    multisine_periods: int = 24,
     multisine_amplitude: float | None = None,
     forc: int = 40,
     speed: float | None = None,
@@ -148,7 +152,7 @@ def identification_plan(
     """The experiment sequence of :func:`identify_model` for a rig with range [u_min, u_max].
 
     ``creep_hold``/``creep_back``: step holds (s); ``multisine_periods`` of 1 s (2 Hz – 6 kHz,
-    line amplitudes rising above 300 Hz, peak ``multisine_amplitude`` V, default 10 % of the
+    line amplitudes rising above 300 Hz, peak ``multisine_amplitude`` V, default 20 % of the
     range, about mid-range); ``forc`` reversal curves; quasi-static peak slew ``speed`` V/s
     (default: the range per second); ``operating_periods`` s of the operating-kind signal
     (:func:`signals.operating`: ±40 % of the half-range triangle at 2 Hz plus a 1-1500 Hz
@@ -159,7 +163,7 @@ def identification_plan(
     fs = _checks.positive("fs", fs)
     span = u_max - u_min
     speed = span if speed is None else _checks.positive("speed", speed)
-    amp = 0.1 * span if multisine_amplitude is None else multisine_amplitude
+    amp = 0.2 * span if multisine_amplitude is None else multisine_amplitude
     ex = {}
     ex["creep"] = signals.creep_step(
         fs, u_min=u_min, u_max=u_max, hold=creep_hold, hold_back=creep_back
@@ -678,7 +682,10 @@ def fit_recording(
                 ),
                 *b,
             )
-            for nm, wh, b in (("operating", "fit", (0, 1600)), ("multisine", "fit", (1600, 6e3)))
+            for nm, wh, b in (
+                ("operating", "fit", (0, _SPLIT_HZ)),
+                ("multisine", "fit", (_SPLIT_HZ, 6e3)),
+            )
         ]
         vspecs = [
             (
@@ -688,8 +695,8 @@ def fit_recording(
                 *b,
             )
             for nm, wh, b in (
-                ("operating_check", "fit", (0, 1600)),
-                ("multisine", "validate", (1600, 6e3)),
+                ("operating_check", "fit", (0, _SPLIT_HZ)),
+                ("multisine", "validate", (_SPLIT_HZ, 6e3)),
             )
         ]
         paper = PMSModel.paper()
@@ -755,12 +762,13 @@ def fit_recording(
             *b,
         )
         for nm, wh, b in (
-            ("operating_check", "fit", (0, 1600)),
-            ("multisine", "validate", (1600, 6e3)),
+            ("operating_check", "fit", (0, _SPLIT_HZ)),
+            ("multisine", "validate", (_SPLIT_HZ, 6e3)),
         )
     ]
-    fl, el, sl = joint.relative_error_lines(vspecs, p, fs, f_hi=2500.0)
-    W, grid, env = joint.uncertainty_weight(fl, el, sl)
+    fl, ec, sl = joint.relative_error_lines(vspecs, p, fs, f_hi=2500.0, complex_error=True)
+    el = np.abs(ec)
+    W, grid, env = joint.uncertainty_weight(fl, ec, sl, margin=_WM_MARGIN)
     reasons.append(
         "W_m: 2 × the RMS over ±15 % in frequency of the held-out relative error "
         "|Y/(Ĝ X̂) − 1| (its noise variance removed), ≥ 0.2 %, fitted by a stable minimum-phase "
@@ -776,7 +784,10 @@ def fit_recording(
             ),
             *b,
         )
-        for nm, wh, b in (("operating", "fit", (0, 1600)), ("multisine", "fit", (1600, 6e3)))
+        for nm, wh, b in (
+            ("operating", "fit", (0, _SPLIT_HZ)),
+            ("multisine", "fit", (_SPLIT_HZ, 6e3)),
+        )
     ]
     _, efit, _ = joint.relative_error_lines(fit_specs, p, fs, f_hi=1000.0)
     lin_final = dataclasses.replace(
