@@ -352,6 +352,15 @@ def fit_fast(
         cand = min(cands, key=lambda t: t[1])
         gain = 1.0 - cand[2] / fits[-1][2]
         if gain > 0.1 and cand[1] < fits[-1][1]:
+            # the delay grid again with the mode in place: without it the delay took up the
+            # mode's phase (two_modes_disturbed: 4.2 samples for 1.5) and stays in that valley
+            for d in np.arange(0.0, 4.01, 0.5):
+                try:
+                    c2 = solve(dict(cand[0], delay=d / fs), m)
+                except (ValueError, np.linalg.LinAlgError):
+                    continue
+                if c2[1] < cand[1]:
+                    cand = c2
             fits.append(cand)
             fm = cand[0]["modes"][-1]
             why.append(
@@ -402,10 +411,16 @@ def uncertainty_weight(
     floor: float = 2e-3,
     window: float = 1.15,
     spread: float = 2.0,
+    grid_top: float = 1.25,
 ) -> tuple[control.TransferFunction, np.ndarray, np.ndarray]:
     """A stable minimum-phase W_m(s) with |W_m(jω)| ≥ margin × the envelope of the relative
-    error, the noise removed (√max(e² − σ², 0), then the RMS over log-frequency windows of
-    ±15 %), never below ``floor``.
+    error over log-frequency windows of ±(``window`` − 1), never below ``floor``, on a grid to
+    ``grid_top`` × ``f_max``. A real ``e`` (magnitudes): the envelope is the RMS with the noise
+    removed, √max(e² − σ², 0). A complex ``e`` (Y/(Ĝ X) − 1 itself): the error of a smooth G
+    is the complex mean over the window (Γ̂'s error at each line and the noise scatter about
+    it), so the envelope is |mean| + ``spread`` standard errors of the mean (lines weighted
+    by 1/σ²). What Γ̂ and Ĝ get wrong together, leaving the data consistent, no envelope of
+    the data can see.
 
     W_m is a product of first-order lead/lag factors k Π (s/z_i + 1)/(s/p_i + 1) through the
     corners of a piecewise log-log upper envelope on a grid of one-third octaves; then scaled
@@ -413,7 +428,7 @@ def uncertainty_weight(
     f = np.asarray(f, float)
     e = np.asarray(e)
     sig = np.asarray(sig, float)
-    grid = np.geomspace(max(1.0, f.min()), f_max * 1.25, 30)
+    grid = np.geomspace(max(1.0, f.min()), f_max * grid_top, 30)
     env = np.empty(grid.size)
     for i, g in enumerate(grid):
         sel = np.abs(np.log(f / g)) < np.log(window)

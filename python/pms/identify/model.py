@@ -142,7 +142,7 @@ def identification_plan(
     u_max: float,
     creep_hold: float = 120.0,
     creep_back: float = 50.0,
-    multisine_periods: int = 24,
+    multisine_periods: int = 12,
     multisine_amplitude: float | None = None,
     forc: int = 40,
     speed: float | None = None,
@@ -152,7 +152,7 @@ def identification_plan(
     """The experiment sequence of :func:`identify_model` for a rig with range [u_min, u_max].
 
     ``creep_hold``/``creep_back``: step holds (s); ``multisine_periods`` of 1 s (2 Hz – 6 kHz,
-    line amplitudes rising above 300 Hz, peak ``multisine_amplitude`` V, default 20 % of the
+    line amplitudes rising above 300 Hz, peak ``multisine_amplitude`` V, default 10 % of the
     range, about mid-range); ``forc`` reversal curves; quasi-static peak slew ``speed`` V/s
     (default: the range per second); ``operating_periods`` s of the operating-kind signal
     (:func:`signals.operating`: ±40 % of the half-range triangle at 2 Hz plus a 1-1500 Hz
@@ -163,7 +163,7 @@ def identification_plan(
     fs = _checks.positive("fs", fs)
     span = u_max - u_min
     speed = span if speed is None else _checks.positive("speed", speed)
-    amp = 0.2 * span if multisine_amplitude is None else multisine_amplitude
+    amp = 0.1 * span if multisine_amplitude is None else multisine_amplitude
     ex = {}
     ex["creep"] = signals.creep_step(
         fs, u_min=u_min, u_max=u_max, hold=creep_hold, hold_back=creep_back
@@ -768,11 +768,13 @@ def fit_recording(
     ]
     fl, ec, sl = joint.relative_error_lines(vspecs, p, fs, f_hi=2500.0, complex_error=True)
     el = np.abs(ec)
-    W, grid, env = joint.uncertainty_weight(fl, ec, sl, margin=_WM_MARGIN)
+    W, grid, env = joint.uncertainty_weight(
+        fl, ec, sl, margin=_WM_MARGIN, window=1.3, spread=2.0, grid_top=1.0
+    )
     reasons.append(
-        "W_m: 2 × the RMS over ±15 % in frequency of the held-out relative error "
-        "|Y/(Ĝ X̂) − 1| (its noise variance removed), ≥ 0.2 %, fitted by a stable minimum-phase "
-        f"lead/lag of order {len(W.den[0][0]) - 1} and scaled to bound every grid point"
+        f"W_m: {_WM_MARGIN:g} × (|complex mean| + 2 standard errors) over ±30 % in frequency of "
+        "the held-out relative error Y/(Ĝ X̂) − 1, ≥ 0.2 %, fitted by a stable minimum-phase "
+        f"lead/lag of order {len(W.den[0][0]) - 1} and scaled to bound every grid point to 2 kHz"
     )
     pf = PreisachFit(H, float("nan"), float(best[0] / np.ptp(y[o_t : o_t + n_t])), best_lam, 0)
     pf = dataclasses.replace(pf, fit_error=err)
