@@ -2,7 +2,7 @@
 
 :func:`identify_model` plays one input on ``run`` — a callable that plays an array of volts at
 ``fs`` and returns the measured µm (a simulated bench, a rig's driver, or recorded data) — made of
-six experiments back to back (see :func:`identification_plan`; ≈ 290 s of bench time by
+seven experiments back to back (see :func:`identification_plan`; ≈ 335 s of bench time by
 default, ≤ 10 min in any case):
 
 1. a long up-step and a down-step (creep; the down-step is its held-out check), after a rest
@@ -11,24 +11,31 @@ default, ≤ 10 min in any case):
    two phase realisations (fit / held out),
 3. first-order reversal curves (Preisach weights, quasi-static),
 4. decaying triangles (held-out check of the hysteresis),
-5. an operating-kind record: a 1-1500 Hz multisine riding on a 2 Hz triangle of ±40 V (for
-   the default range), periodic; the linear part and Γ̂ are fitted on it jointly,
-6. another realisation of it, held out (per-band errors and W_m).
+5. the first period of the operating-kind record below played 20× slower (25 s): the same
+   minor loops, measured quasi-statically, so that Γ̂ learns the operating kind's small-loop
+   slope without leaning on Ĝ at high frequency,
+6. an operating-kind record: a 1-1500 Hz multisine riding on a 2 Hz triangle of ±40 V (for
+   the default range), periodic; the linear part is fitted on it through Γ̂,
+7. another realisation of it, held out (per-band errors and W_m).
 
 The fits, in order (``Identification.reasons`` says what was chosen and why):
 
 * the output disturbance (:mod:`pms.identify.disturbance`: a step in the first rest, tones in
   the creep hold) is estimated and subtracted from the whole record;
 * a first linear fit from u (biased by the minor loops; only a start), then the creep with
-  2-6 pairs, the fewest whose held-out down-step error is within 1.25× of the best;
-* alternation (:mod:`pms.identify.joint`): Γ̂ by NNLS on the reversal curves read a group
-  delay later and on the operating-kind record deconvolved by Ĝ (smoothness chosen on the
-  held-out triangles and operating record), then G's structured parameters (τ, amplifier,
+  2-6 pairs, the fewest whose held-out down-step error is within 1.05× of the best;
+* alternation (:mod:`pms.identify.joint`): Γ̂ on a fine grid (200 cells, 0.7 V for the
+  default range) through a low-dimensional density (:mod:`pms.identify.density`: ≈ 370
+  hat functions, fine in relay width near the diagonal, coarse away), by NNLS on the reversal
+  curves read a group delay later and on the slowed operating record deconvolved by Ĝ below
+  500 Hz (smoothness chosen on the held-out triangles and operating record), then G's
+  structured parameters (τ, amplifier,
   mechanics, delay, extra modes; gain fixed to 1 so that Γ̂ carries it and a wrong local slope
   of Γ̂ is left as a residual) by weighted least squares on the lines of the periodic records
-  through x = G_c Γ̂(u); the delay from a phase grid of 0-4 samples refined jointly, the
-  modes added one at a time while the held-out cost falls by more than 10 %; repeated while
-  the held-out cost falls;
+  through x = G_c Γ̂(u) (the operating record to 1 kHz, the small-signal multisine above);
+  the delay from a phase grid of 0-4 samples refined jointly, the modes (ζ ≤ 0.2, inside the
+  lines' band) added one at a time while the held-out cost falls by more than 10 %, the delay
+  grid run again after each; repeated while the held-out cost falls;
 * the whole model is validated on the held-out triangles and the held-out operating record
   (NRMSE and the error's part below/above 50 Hz), and W_m(s) is built from the held-out
   relative error of the linear part (:func:`pms.identify.joint.uncertainty_weight`).
@@ -365,7 +372,7 @@ def identify(
 ) -> Identification:
     """Play the identification plan on ``run`` and fit the whole model (see module docs).
 
-    ``n`` Preisach cells (default 48), ``pairs`` creep pairs (default: chosen 2-6 on the
+    ``n`` cells of Γ̂'s uniform grid (default 200), ``pairs`` creep pairs (default: chosen 2-6 on the
     held-out down-step), ``smoothness`` of the density (default: chosen by held-out error).
     ``plan`` defaults to :func:`identification_plan` (fs, u_min, u_max).
     """
