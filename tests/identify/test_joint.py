@@ -115,12 +115,15 @@ def test_family_member_never_fails_and_reports(kind, which, noise_seed):
     r = bench_identify.score(b, ident)
     assert ident.compute_time < 300.0 and ident.plan.duration <= 600.0
     assert ident.W_m is not None and "why:" in ident.summary()
-    # Measured on this sweep (benches/bench_identify.py, 2026-12-15): |delay error| ≤ 0.23
-    # samples, NRMSE ≤ 0.28 % (≤ 0.14 % but on two_modes_disturbed), W_m under the true error
-    # by at most 1.18× (two_modes_disturbed). The >50 Hz (7-10 %), G (10-25 %) and W_m
-    # tightness (≈ 15×) targets of issue 12 are NOT met; these tolerances guard what holds.
+    # Measured on this sweep (benches/bench_identify.py, 2026-12-15, after the 200-cell density
+    # basis and the slowed operating record): |delay error| ≤ 0.23 samples, G ≤ 2.2 % to 1 kHz,
+    # > 50 Hz ≤ 1.2 %, NRMSE ≤ 0.09 %, W_m under the true error by at most 1.06×
+    # (two_modes_disturbed, whose 4.2 kHz mode is below the noise). W_m's tightness (≤ 3×
+    # where the error exceeds 1 %) is NOT met on most members; these tolerances guard what holds.
     assert abs(r["delay"]) < 0.3
-    assert r["nrmse"] < 0.35
+    assert r["G"] < 3.0
+    assert r["high"] < 1.6
+    assert r["nrmse"] < 0.15
     assert r["wm"][1] < 1.3
 
 
@@ -133,10 +136,10 @@ def test_one_member_fast_delay_mode_and_error_account():
     plan = identification_plan(FS, u_min=b.u_min, u_max=b.u_max)
     ident = fit_recording(plan, b.simulate(plan.u, FS, seed=1), iterations=1)
     m = ident.model
-    assert abs(m.delay - b.stage.delay) * FS < 0.5  # full run: 0.17 samples
+    assert abs(m.delay - b.stage.delay) * FS < 0.5  # full run: 0.03 samples
     assert len(m.extra_modes) == 1
     assert m.extra_modes[0][0] == pytest.approx(b.stage.extra_modes[0][0], rel=0.01)
-    assert ident.operating.nrmse < 0.005  # full run: 0.11 %
+    assert ident.operating.nrmse < 0.005  # full run: 0.06 %
     assert ident.W_m_at([100.0, 1000.0]).min() > 0
     text = ident.summary()
     assert "extra modes" in text and "delay" in text and "W_m" in text
