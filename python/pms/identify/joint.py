@@ -86,21 +86,18 @@ def fast_response(p: dict, f, fs: float | None) -> np.ndarray:
     """G_f at f Hz: ZOH-sampled at fs (or continuous with fs=None), delay included."""
     f = np.atleast_1d(np.asarray(f, float))
     A, B, C = _fast_ss(p)
-    n = A.shape[0]
+    # Modal form A = V Λ V⁻¹ (distinct poles: the lag and the pairs): residues r_i of C(sI−A)⁻¹B
+    lam, V = np.linalg.eig(A)
+    r = (C @ V) * np.linalg.solve(V, B.astype(complex))
     if fs is None:
-        z = 2j * np.pi * f
-        Ad, Bd = A, B
+        z, pole = 2j * np.pi * f, lam
     else:
+        # the exact ZOH of a simple pole: r/(s − λ) → r (e^{λT} − 1)/λ / (z − e^{λT})
         T = 1.0 / fs
-        E = scipy.linalg.expm(np.block([[A, B[:, None]], [np.zeros((1, n + 1))]]) * T)
-        Ad, Bd = E[:n, :n], E[:n, n]
+        pole = np.exp(lam * T)
+        r = r * np.expm1(lam * T) / lam
         z = np.exp(2j * np.pi * f * T)
-    # (zI − A)⁻¹ B through the eigen-decomposition (n ≤ 9, well separated poles)
-    lam, V = np.linalg.eig(Ad)
-    Vi_B = np.linalg.solve(V, Bd.astype(complex))
-    CV = C @ V
-    h = (CV * Vi_B)[None, :] / (z[:, None] - lam[None, :])
-    h = h.sum(axis=1)
+    h = (r[None, :] / (z[:, None] - pole[None, :])).sum(axis=1)
     return h * np.exp(-2j * np.pi * f * p.get("delay", 0.0))
 
 
@@ -290,9 +287,12 @@ def fit_fast(
         ub = np.full(v0.size, np.inf)
         lb[-1], ub[-1] = -0.5, 20.0
         v0[-1] = np.clip(v0[-1], -0.49, 19.9)
-        for i in range(nm):  # ζ of an extra mode in [1e-3, 0.5], ω within 0.5 … 0.45 fs
-            lb[6 + 2 * i], ub[6 + 2 * i] = np.log(1e-3), np.log(0.5)
-            lb[5 + 2 * i], ub[5 + 2 * i] = np.log(2 * np.pi * 200), np.log(2 * np.pi * 0.45 * fs)
+        # an extra mode is lightly damped (ζ in [1e-3, 0.2]) and inside the band of the lines
+        # (200 Hz … the top line): outside it a "mode" is only a lag fitted to the misfit
+        w_top = 2 * np.pi * min(0.45 * fs, float(f.max()))
+        for i in range(nm):
+            lb[6 + 2 * i], ub[6 + 2 * i] = np.log(1e-3), np.log(0.2)
+            lb[5 + 2 * i], ub[5 + 2 * i] = np.log(2 * np.pi * 200), np.log(w_top)
             v0[5 + 2 * i] = np.clip(v0[5 + 2 * i], lb[5 + 2 * i] + 1e-9, ub[5 + 2 * i] - 1e-9)
             v0[6 + 2 * i] = np.clip(v0[6 + 2 * i], lb[6 + 2 * i] + 1e-9, ub[6 + 2 * i] - 1e-9)
         sol = scipy.optimize.least_squares(
@@ -352,6 +352,15 @@ def fit_fast(
         cand = min(cands, key=lambda t: t[1])
         gain = 1.0 - cand[2] / fits[-1][2]
         if gain > 0.1 and cand[1] < fits[-1][1]:
+            # the delay grid again with the mode in place: without it the delay took up the
+            # mode's phase (two_modes_disturbed: 4.2 samples for 1.5) and stays in that valley
+            for d in np.arange(0.0, 4.01, 0.5):
+                try:
+                    c2 = solve(dict(cand[0], delay=d / fs), m)
+                except (ValueError, np.linalg.LinAlgError):
+                    continue
+                if c2[1] < cand[1]:
+                    cand = c2
             fits.append(cand)
             fm = cand[0]["modes"][-1]
             why.append(
@@ -379,35 +388,66 @@ def _creep_resp(creep, f):
 
 
 # ------------------------------------------------------------------------------------ W_m
-def relative_error_lines(specs, p: dict, fs: float, creep=None, f_hi: float = 3000.0):
-    """(f, |Y/(Ĝ X) − 1|, its noise part σ) at the held-out lines with signal."""
+def relative_error_lines(
+    specs, p: dict, fs: float, creep=None, f_hi: float = 3000.0, *, complex_error: bool = False
+):
+    """(f, |Y/(Ĝ X) − 1|, its noise part σ) at the held-out lines with signal; with
+    ``complex_error`` the complex Y/(Ĝ X) − 1 instead of its magnitude."""
     f, X, Y, s = _lines(specs, 1.0, f_hi)
     hc = 1.0 if creep is None else _creep_resp(creep, f)
     gm = fast_response(p, f, fs) * X * hc
-    e = np.abs(Y / gm - 1.0)
+    e = Y / gm - 1.0
     sig = s / np.abs(gm)
-    return f, e, sig
+    return f, (e if complex_error else np.abs(e)), sig
 
 
 def uncertainty_weight(
-    f, e, sig, *, f_max: float = 2000.0, margin: float = 2.0, floor: float = 2e-3
+    f,
+    e,
+    sig,
+    *,
+    f_max: float = 2000.0,
+    margin: float = 2.0,
+    floor: float = 2e-3,
+    window: float = 1.15,
+    spread: float = 2.0,
+    grid_top: float = 1.25,
 ) -> tuple[control.TransferFunction, np.ndarray, np.ndarray]:
     """A stable minimum-phase W_m(s) with |W_m(jω)| ≥ margin × the envelope of the relative
-    error, the noise removed (√max(e² − σ², 0), then the RMS over log-frequency windows of
-    ±15 %), never below ``floor``.
+    error over log-frequency windows of ±(``window`` − 1), never below ``floor``, on a grid to
+    ``grid_top`` × ``f_max``. A real ``e`` (magnitudes): the envelope is the RMS with the noise
+    removed, √max(e² − σ², 0). A complex ``e`` (Y/(Ĝ X) − 1 itself): the error of a smooth G
+    is the complex mean over the window (Γ̂'s error at each line and the noise scatter about
+    it), so the envelope is |mean| + ``spread`` standard errors of the mean (lines weighted
+    by 1/σ²). What Γ̂ and Ĝ get wrong together, leaving the data consistent, no envelope of
+    the data can see.
 
     W_m is a product of first-order lead/lag factors k Π (s/z_i + 1)/(s/p_i + 1) through the
     corners of a piecewise log-log upper envelope on a grid of one-third octaves; then scaled
     so that the bound holds on every line up to ``f_max``. Returns (W_m, f grid, envelope)."""
     f = np.asarray(f, float)
-    e2 = np.maximum(np.asarray(e) ** 2 - np.asarray(sig) ** 2, 0.0)
-    grid = np.geomspace(max(1.0, f.min()), f_max * 1.25, 30)
+    e = np.asarray(e)
+    sig = np.asarray(sig, float)
+    grid = np.geomspace(max(1.0, f.min()), f_max * grid_top, 30)
     env = np.empty(grid.size)
     for i, g in enumerate(grid):
-        sel = np.abs(np.log(f / g)) < np.log(1.15)
-        if sel.sum() < 2:
+        sel = np.abs(np.log(f / g)) < np.log(window)
+        if sel.sum() < 3:
             sel = np.argsort(np.abs(np.log(f / g)))[:3]
-        env[i] = np.sqrt(np.mean(e2[sel]))
+        if np.iscomplexobj(e):
+            # G's error is smooth in frequency, the rest (Γ̂'s error at each line, noise) is
+            # not: the complex mean over the window estimates it, plus `spread` standard
+            # errors of that mean (from the scatter of the lines about it)
+            es = e[sel]
+            w = 1.0 / np.maximum(sig[sel], 1e-12) ** 2
+            w = w / w.sum()
+            m = np.sum(w * es)
+            scatter = np.sqrt(np.sum(w * np.abs(es - m) ** 2))
+            n_eff = 1.0 / np.sum(w**2)
+            env[i] = np.abs(m) + spread * scatter / np.sqrt(max(n_eff - 1.0, 1.0))
+        else:
+            e2 = np.maximum(np.abs(e[sel]) ** 2 - sig[sel] ** 2, 0.0)
+            env[i] = np.sqrt(np.mean(e2))
     env = np.maximum(margin * env, floor)
     # smooth in log-log by a running maximum over ±1 grid point before the realizable fit
     env_s = np.maximum.reduce([np.r_[env[1:], env[-1]], env, np.r_[env[0], env[:-1]]])

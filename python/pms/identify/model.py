@@ -2,7 +2,7 @@
 
 :func:`identify_model` plays one input on ``run`` — a callable that plays an array of volts at
 ``fs`` and returns the measured µm (a simulated bench, a rig's driver, or recorded data) — made of
-six experiments back to back (see :func:`identification_plan`; ≈ 290 s of bench time by
+seven experiments back to back (see :func:`identification_plan`; ≈ 335 s of bench time by
 default, ≤ 10 min in any case):
 
 1. a long up-step and a down-step (creep; the down-step is its held-out check), after a rest
@@ -11,24 +11,31 @@ default, ≤ 10 min in any case):
    two phase realisations (fit / held out),
 3. first-order reversal curves (Preisach weights, quasi-static),
 4. decaying triangles (held-out check of the hysteresis),
-5. an operating-kind record: a 1-1500 Hz multisine riding on a 2 Hz triangle of ±40 V (for
-   the default range), periodic; the linear part and Γ̂ are fitted on it jointly,
-6. another realisation of it, held out (per-band errors and W_m).
+5. the first period of the operating-kind record below played 20× slower (25 s): the same
+   minor loops, measured quasi-statically, so that Γ̂ learns the operating kind's small-loop
+   slope without leaning on Ĝ at high frequency,
+6. an operating-kind record: a 1-1500 Hz multisine riding on a 2 Hz triangle of ±40 V (for
+   the default range), periodic; the linear part is fitted on it through Γ̂,
+7. another realisation of it, held out (per-band errors and W_m).
 
 The fits, in order (``Identification.reasons`` says what was chosen and why):
 
 * the output disturbance (:mod:`pms.identify.disturbance`: a step in the first rest, tones in
   the creep hold) is estimated and subtracted from the whole record;
 * a first linear fit from u (biased by the minor loops; only a start), then the creep with
-  2-6 pairs, the fewest whose held-out down-step error is within 1.25× of the best;
-* alternation (:mod:`pms.identify.joint`): Γ̂ by NNLS on the reversal curves read a group
-  delay later and on the operating-kind record deconvolved by Ĝ (smoothness chosen on the
-  held-out triangles and operating record), then G's structured parameters (τ, amplifier,
+  2-6 pairs, the fewest whose held-out down-step error is within 1.05× of the best;
+* alternation (:mod:`pms.identify.joint`): Γ̂ on a fine grid (200 cells, 0.7 V for the
+  default range) through a low-dimensional density (:mod:`pms.identify.density`: ≈ 370
+  hat functions, fine in relay width near the diagonal, coarse away), by NNLS on the reversal
+  curves read a group delay later and on the slowed operating record deconvolved by Ĝ below
+  500 Hz (smoothness chosen on the held-out triangles and operating record), then G's
+  structured parameters (τ, amplifier,
   mechanics, delay, extra modes; gain fixed to 1 so that Γ̂ carries it and a wrong local slope
   of Γ̂ is left as a residual) by weighted least squares on the lines of the periodic records
-  through x = G_c Γ̂(u); the delay from a phase grid of 0-4 samples refined jointly, the
-  modes added one at a time while the held-out cost falls by more than 10 %; repeated while
-  the held-out cost falls;
+  through x = G_c Γ̂(u) (the operating record to 1 kHz, the small-signal multisine above);
+  the delay from a phase grid of 0-4 samples refined jointly, the modes (ζ ≤ 0.2, inside the
+  lines' band) added one at a time while the held-out cost falls by more than 10 %, the delay
+  grid run again after each; repeated while the held-out cost falls;
 * the whole model is validated on the held-out triangles and the held-out operating record
   (NRMSE and the error's part below/above 50 Hz), and W_m(s) is built from the held-out
   relative error of the linear part (:func:`pms.identify.joint.uncertainty_weight`).
@@ -56,9 +63,9 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
-import pms
 from pms import _checks
 from pms.errors import IdentificationError
+from pms.identify import density as density_mod
 from pms.identify import disturbance as disturbance_mod
 from pms.identify import joint, signals
 from pms.identify import preisach as preisach_mod
@@ -80,6 +87,29 @@ __all__ = [
 ]
 
 MAX_BENCH_TIME = 600.0  # s
+#: Cells of the fine uniform grid the density basis lives on (0.7 V for a 140 V range).
+DEFAULT_CELLS = 200
+_SMOOTHNESS_GRID = (1e-4, 1e-3, 1e-2)
+_OPERATING_WEIGHT = 6.0  # the operating kind weighs more than the reversal curves
+#: The slow copy of the operating record plays this many times slower (≤ 75 Hz for 1.5 kHz).
+SLOW_FACTOR = 20
+#: Creep pairs: the fewest whose held-out error is within this factor of the best (a pair too
+#: few leaves a slow drift that biases Γ̂'s offset by 0.2 µm on two_modes_disturbed).
+_CREEP_SLACK = 1.05
+_FAST_ROWS = False
+_WM_MARGIN = 1.5
+#: The operating records' lines up to here, the small-signal multisine's above (its lines
+#: stand higher above the noise where |G| falls).
+_SPLIT_HZ = 1000.0  # Γ̂ also on the fast operating record deconvolved by Ĝ
+_ORDER = (
+    "creep",
+    "multisine",
+    "forc",
+    "triangles",
+    "operating_slow",
+    "operating",
+    "operating_check",
+)
 
 
 @dataclass(frozen=True)
@@ -178,9 +208,14 @@ def identification_plan(
     ex["operating_check"] = signals.operating(
         fs, u_min=u_min, u_max=u_max, periods=check_periods, seed=11, **op
     )
+    # the fitted operating record's move and first (transient) period, SLOW_FACTOR times slower: the same
+    # minor loops, measured quasi-statically (Γ̂ without leaning on Ĝ at high frequency)
+    fast = ex["operating"]
+    head = dataclasses.replace(fast, u=fast.u[: fast.info["start"]])
+    ex["operating_slow"] = signals.stretched(head, SLOW_FACTOR, name="operating_slow")
     parts, offsets, pos = [], {}, 0
     last = u_min
-    for name in ("creep", "multisine", "forc", "triangles", "operating", "operating_check"):
+    for name in _ORDER:
         e = ex[name]
         if e.u[0] != last:
             link = _link(last, e.u[0], fs, speed)
@@ -337,7 +372,7 @@ def identify(
 ) -> Identification:
     """Play the identification plan on ``run`` and fit the whole model (see module docs).
 
-    ``n`` Preisach cells (default 48), ``pairs`` creep pairs (default: chosen 2-6 on the
+    ``n`` cells of Γ̂'s uniform grid (default 200), ``pairs`` creep pairs (default: chosen 2-6 on the
     held-out down-step), ``smoothness`` of the density (default: chosen by held-out error).
     ``plan`` defaults to :func:`identification_plan` (fs, u_min, u_max).
     """
@@ -407,36 +442,77 @@ def _deconvolved(plan, y_c, x_g, name, which, p, f_deconv):
     return a, n_per, np.fft.irfft(V, n_per)
 
 
-def _hysteresis_rows(u, v, start, stop, n, u_min, u_max, per_cell=2, keep_from=None):
-    """Basis rows and targets of a fresh operator on u[start:stop] read against v (aligned
-    with u[start:stop]); rows before ``keep_from`` (relative) are dropped."""
+@dataclass
+class _Rows:
+    """Regression rows of one experiment for Γ̂: the sample indices (absolute), the columns
+    [Γ_k(u), 1] of the density basis and the offset there (fresh operator from the experiment's
+    start) and their Gram matrix, all computed once; the target is set per alternation."""
+
+    idx: np.ndarray
+    cols: np.ndarray
+    gram: np.ndarray
+    weight: float = 1.0
+
+
+def _deconvolved_record(y_c, a, b, p, fs, f_max=500.0, pad=4000):
+    """y_c[a:b] deconvolved by G_f (FFT division up to ``f_max``, nothing kept above) over a
+    segment padded by ``pad`` neighbouring samples each side (the circular wrap stays in the
+    pads). The straight line through the segment's ends is taken out first and put back read
+    the DC group delay later (the exact inverse of G_f on a ramp).
+
+    For the slow copy of the operating record (lines ≤ 75 Hz): 500 Hz keeps the corners of
+    Γ's output at the reversals (target error 7 nm RMS noise-free on narrow_density) without
+    amplifying the sensor noise where |G_f| falls (to 2 kHz the noise reaches 1 µm RMS)."""
+    lo, hi = max(0, a - pad), min(y_c.size, b + pad)
+    seg = np.asarray(y_c[lo:hi], float)
+    t = np.arange(seg.size)
+    slope = (seg[-1] - seg[0]) / (seg.size - 1)
+    line = seg[0] + slope * t
+    F = np.fft.rfft(seg - line)
+    f = np.fft.rfftfreq(seg.size, 1.0 / fs)
+    use = f <= f_max
+    V = np.zeros_like(F)
+    V[use] = F[use] / joint.fast_response(p, f[use], fs)
+    v = np.fft.irfft(V, seg.size) + line + slope * _delay_td(p, fs) * fs
+    return v[a - lo : b - lo]
+
+
+def _rows(basis, u, start, stop, per_cell, keep_from=None, weight=1.0) -> _Rows:
+    """Rows of a fresh operator on u[start:stop]: turning points plus ``per_cell`` samples per
+    grid cell crossed (exact for a rate-independent operator); those before the absolute
+    sample ``keep_from`` only set the memory."""
     uu = u[start:stop]
-    idx = preisach_mod.select_rows(uu, n, u_min, u_max, per_cell)
-    phi = pms.Preisach.basis(uu[idx], n, u_min, u_max, "linear")
+    idx = preisach_mod.select_rows(uu, basis.n, basis.u_min, basis.u_max, per_cell)
+    cols = basis.columns(uu[idx])
+    idx = idx + start
     if keep_from is not None:
         ok = idx >= keep_from
-        idx, phi = idx[ok], phi[ok]
-    return phi, v[idx] if keep_from is None else v[idx - keep_from]
+        idx, cols = idx[ok], cols[ok]
+    cols = np.hstack([cols, np.ones((idx.size, 1))])
+    return _Rows(idx, cols, weight**2 * (cols.T @ cols), weight)
 
 
-def _solve_weights(blocks, n, smoothness, u_min, u_max):
-    """NNLS of [Φ, ±1; λL] w = [v; 0] over stacked row blocks (Gram + Cholesky reduction)."""
-    phi = np.vstack([b[0] for b in blocks])
-    target = np.concatenate([b[1] for b in blocks])
-    m = phi.shape[1]
-    lam = smoothness * np.sqrt(np.mean(np.sum(phi**2, axis=0)))
-    L = preisach_mod._penalty(n) * lam if n > 1 and smoothness > 0 else np.zeros((0, m))
-    one = np.ones((phi.shape[0], 1))
-    A = np.block([[phi, one, -one], [L, np.zeros((L.shape[0], 2))]])
-    b = np.r_[target, np.zeros(L.shape[0])]
-    Gm = A.T @ A
+def _solve_weights(blocks, basis, smoothness, LtL, scale):
+    """NNLS of [C, ±1; λL] θ = [v; 0] over stacked row blocks ((rows, target) pairs) through
+    the Gram matrix and its Cholesky factor, so the solve is K × K however many rows
+    (λ = ``smoothness`` × ``scale``, the RMS column norm). Returns (Γ̂, θ, offset)."""
+    m = basis.size
+    G = sum(r.gram for r, _ in blocks)
+    g = sum(r.weight**2 * (r.cols.T @ t) for r, t in blocks)
+    # the offset as the difference of two non-negative columns
+    Gm = np.zeros((m + 2, m + 2))
+    Gm[: m + 1, : m + 1] = G
+    Gm[m + 1, :m] = Gm[:m, m + 1] = -G[m, :m]
+    Gm[m + 1, m + 1] = G[m, m]
+    Gm[m, m + 1] = Gm[m + 1, m] = -G[m, m]
+    Gm[:m, :m] += (smoothness * scale) ** 2 * LtL
+    gv = np.r_[g, -g[m]]
     Gm[np.diag_indices_from(Gm)] += 1e-10 * np.trace(Gm) / Gm.shape[0]
-    R = np.linalg.cholesky(Gm).T
-    rhs = scipy.linalg.solve_triangular(R, A.T @ b, trans="T")
-    sol, _ = scipy.optimize.nnls(R, rhs, maxiter=50 * A.shape[1])
-    w = np.zeros((n, n))
-    w[np.tril_indices(n)] = sol[:m]
-    return pms.Preisach(w, u_min, u_max, offset=float(sol[m] - sol[m + 1]), interpolation="linear")
+    R = scipy.linalg.cholesky(Gm)
+    rhs = scipy.linalg.solve_triangular(R, gv, trans="T")
+    sol, _ = scipy.optimize.nnls(R, rhs, maxiter=50 * (m + 2))
+    theta, offset = sol[:m], float(sol[m] - sol[m + 1])
+    return basis.operator(theta, offset), theta, offset
 
 
 def fit_recording(
@@ -457,9 +533,9 @@ def fit_recording(
     y = _checks.as_signal("y", y, min_len=u.size)
     if y.size != u.size:
         raise ValueError(f"y has {y.size} samples, the plan's input {u.size}")
-    n = 48 if n is None else int(n)
-    if n < 2:
-        raise ValueError("n must be at least 2 cells")
+    n = DEFAULT_CELLS if n is None else int(n)
+    if n < 8:
+        raise ValueError(f"n must be at least 8 cells, got {n}")
     reasons: list[str] = []
     u_min, u_max = plan.u_min, plan.u_max
 
@@ -514,10 +590,10 @@ def fit_recording(
         if not tried:
             c1 = cr(lin0, 3)  # raises the reason
         best = min(v.validation_error for _, v in tried)
-        k1, c1 = next((k, v) for k, v in tried if v.validation_error <= 1.25 * best + 2e-5)
+        k1, c1 = next((k, v) for k, v in tried if v.validation_error <= _CREEP_SLACK * best + 2e-5)
         reasons.append(
             f"creep: {k1} pairs, the fewest whose held-out down-step error "
-            f"({100 * c1.validation_error:.4f} %) is within 1.25× of the best "
+            f"({100 * c1.validation_error:.4f} %) is within {_CREEP_SLACK:g}× of the best "
             "(" + ", ".join(f"{k}: {100 * v.validation_error:.4f} %" for k, v in tried) + ")"
         )
     else:
@@ -529,18 +605,37 @@ def fit_recording(
     o_f, o_t = plan.offsets["forc"], plan.offsets["triangles"]
     n_f, n_t = plan.experiments["forc"].u.size, plan.experiments["triangles"].u.size
     idx_all = np.arange(u.size)
+    basis = density_mod.DensityBasis.make(n, u_min, u_max)
+    L = basis.penalty()
+    LtL = L.T @ L
+    # The rows and their basis columns depend on u only: computed once. Quasi-static reversal
+    # curves (fit) and decaying triangles (held out); one steady period of each operating
+    # record, its memory set by the record from its start (weighted up: the operating kind).
+    qs_fit = _rows(basis, u, o_f, o_f + n_f, 2)
+    qs_val = _rows(basis, u, o_t, o_t + n_t, 2)
+    per_rows = {}
+    for name in ("operating", "operating_check"):
+        a0, n_per, _ = _period_info(plan, name, "fit")
+        per_rows[name] = _rows(
+            basis, u, plan.offsets[name], a0 + n_per, 1, keep_from=a0, weight=_OPERATING_WEIGHT
+        )
 
-    def qs_rows(o, m, p):
-        td = _delay_td(p, fs)
-        v = np.interp(idx_all[o : o + m] + td * fs, idx_all, y_c)
-        return _hysteresis_rows(u, v, o, o + m, n, u_min, u_max)
+    o_s, n_s = plan.offsets["operating_slow"], plan.experiments["operating_slow"].u.size
+    slow_rows = _rows(basis, u, o_s, o_s + n_s, 1, weight=_OPERATING_WEIGHT)
 
-    def periodic_rows(name, which, p, x_g, per_cell=1):
-        a, n_per, v = _deconvolved(plan, y_c, x_g, name, which, p, 1000.0)
-        o = plan.offsets[name]
-        stop = a + n_per
-        phi, t = _hysteresis_rows(u, v, o, stop, n, u_min, u_max, per_cell, keep_from=a - o)
-        return 6.0 * phi, 6.0 * t  # the operating kind weighs more than the reversal curves
+    def slow_target(p):
+        v = _deconvolved_record(y_c, o_s, o_s + n_s, p, fs)
+        return v[slow_rows.idx - o_s]
+
+    # λ relative to the RMS column norm of the reversal-curve rows (dimensionless smoothness)
+    col_scale = float(np.sqrt(np.mean(np.diag(qs_fit.gram)[:-1])))
+
+    def qs_target(r, p):
+        return np.interp(r.idx + _delay_td(p, fs) * fs, idx_all, y_c)
+
+    def periodic_target(name, p, x_g):
+        a0, _, v = _deconvolved(plan, y_c, x_g, name, "fit", p, 1000.0)
+        return v[per_rows[name].idx - a0]
 
     def gamma(H):
         H = H.copy()
@@ -556,30 +651,29 @@ def fit_recording(
         "modes": (),
         "delay": 0.0,
     }
-    lam_grid = (0.003, 0.01, 0.03) if smoothness is None else (float(smoothness),)
+    lam_grid = _SMOOTHNESS_GRID if smoothness is None else (float(smoothness),)
     H = None
     ff = None
     history = []
     H_prev = best_prev = None
     for it in range(iterations + 1):
         # Γ̂ with G_f fixed: quasi-static reversal curves (+ deconvolved periodic records)
-        fit_blocks = [qs_rows(o_f, n_f, p)]
-        val_blocks = [qs_rows(o_t, n_t, p)]
-        if H is not None:
+        fit_blocks = [(qs_fit, qs_target(qs_fit, p))]
+        val_blocks = [(qs_val, qs_target(qs_val, p))]
+        if H is not None:  # Ĝ from the joint fit now (the first, from u, is only a start)
+            fit_blocks.append((slow_rows, slow_target(p)))
             xg = gamma(H)
-            fit_blocks += [periodic_rows("operating", "fit", p, xg)]
-            val_blocks += [periodic_rows("operating_check", "fit", p, xg)]
+            if _FAST_ROWS:
+                fit_blocks.append((per_rows["operating"], periodic_target("operating", p, xg)))
+            r = per_rows["operating_check"]
+            val_blocks.append((r, periodic_target("operating_check", p, xg)))
         best = None
         for lam in lam_grid if (it == 0 or it == iterations) else (best_lam,):  # noqa: F821
-            Hc = _solve_weights(fit_blocks, n, lam, u_min, u_max)
+            Hc, theta, off = _solve_weights(fit_blocks, basis, lam, LtL, col_scale)
+            th = np.r_[theta, off]
             ve = np.sqrt(
                 np.mean(
-                    np.concatenate(
-                        [
-                            (Hc.offset + ph @ Hc.weights[np.tril_indices(n)] - t) ** 2
-                            for ph, t in val_blocks
-                        ]
-                    )
+                    np.concatenate([(r.weight * (r.cols @ th - t)) ** 2 for r, t in val_blocks])
                 )
             )
             if best is None or ve < best[0]:
@@ -595,7 +689,10 @@ def fit_recording(
                 ),
                 *b,
             )
-            for nm, wh, b in (("operating", "fit", (0, 1600)), ("multisine", "fit", (1600, 6e3)))
+            for nm, wh, b in (
+                ("operating", "fit", (0, _SPLIT_HZ)),
+                ("multisine", "fit", (_SPLIT_HZ, 6e3)),
+            )
         ]
         vspecs = [
             (
@@ -605,8 +702,8 @@ def fit_recording(
                 *b,
             )
             for nm, wh, b in (
-                ("operating_check", "fit", (0, 1600)),
-                ("multisine", "validate", (1600, 6e3)),
+                ("operating_check", "fit", (0, _SPLIT_HZ)),
+                ("multisine", "validate", (_SPLIT_HZ, 6e3)),
             )
         ]
         paper = PMSModel.paper()
@@ -672,16 +769,19 @@ def fit_recording(
             *b,
         )
         for nm, wh, b in (
-            ("operating_check", "fit", (0, 1600)),
-            ("multisine", "validate", (1600, 6e3)),
+            ("operating_check", "fit", (0, _SPLIT_HZ)),
+            ("multisine", "validate", (_SPLIT_HZ, 6e3)),
         )
     ]
-    fl, el, sl = joint.relative_error_lines(vspecs, p, fs, f_hi=2500.0)
-    W, grid, env = joint.uncertainty_weight(fl, el, sl)
+    fl, ec, sl = joint.relative_error_lines(vspecs, p, fs, f_hi=2500.0, complex_error=True)
+    el = np.abs(ec)
+    W, grid, env = joint.uncertainty_weight(
+        fl, ec, sl, margin=_WM_MARGIN, window=1.3, spread=2.0, grid_top=1.0
+    )
     reasons.append(
-        "W_m: 2 × the RMS over ±15 % in frequency of the held-out relative error "
-        "|Y/(Ĝ X̂) − 1| (its noise variance removed), ≥ 0.2 %, fitted by a stable minimum-phase "
-        f"lead/lag of order {len(W.den[0][0]) - 1} and scaled to bound every grid point"
+        f"W_m: {_WM_MARGIN:g} × (|complex mean| + 2 standard errors) over ±30 % in frequency of "
+        "the held-out relative error Y/(Ĝ X̂) − 1, ≥ 0.2 %, fitted by a stable minimum-phase "
+        f"lead/lag of order {len(W.den[0][0]) - 1} and scaled to bound every grid point to 2 kHz"
     )
     pf = PreisachFit(H, float("nan"), float(best[0] / np.ptp(y[o_t : o_t + n_t])), best_lam, 0)
     pf = dataclasses.replace(pf, fit_error=err)
@@ -693,7 +793,10 @@ def fit_recording(
             ),
             *b,
         )
-        for nm, wh, b in (("operating", "fit", (0, 1600)), ("multisine", "fit", (1600, 6e3)))
+        for nm, wh, b in (
+            ("operating", "fit", (0, _SPLIT_HZ)),
+            ("multisine", "fit", (_SPLIT_HZ, 6e3)),
+        )
     ]
     _, efit, _ = joint.relative_error_lines(fit_specs, p, fs, f_hi=1000.0)
     lin_final = dataclasses.replace(
