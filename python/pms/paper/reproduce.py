@@ -9,6 +9,7 @@ scenario, and (with ``out=``) writes the report and figures.
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 import warnings
 from collections.abc import Callable
@@ -650,6 +651,11 @@ def reproduce_family(
         import multiprocessing as mp
 
         say(f"running {len(names)} benches in {min(jobs, len(names))} worker processes ...")
+        # One BLAS thread per worker (read when a spawned worker imports numpy): the workers
+        # already use the cores, and threaded BLAS on small matrices fought over them (a fit
+        # took twice as long with it on this two-core machine).
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
         ctx = mp.get_context("spawn")
         with cf.ProcessPoolExecutor(max_workers=min(jobs, len(names)), mp_context=ctx) as pool:
             futures = {
