@@ -193,7 +193,8 @@ def square_reference(m: int, fs: float = FS, f_hz: float = 20.0) -> np.ndarray:
 
 
 def write_fixture(fx: dict, path: str) -> None:
-    """The fixture as ``name v1 v2 ...`` lines for crates/pms-core/examples/latency.rs."""
+    """The fixture as ``name v1 v2 ...`` lines for crates/pms-core/examples/latency.rs and
+    loop_speed.rs."""
     rows = {
         "grid": [
             fx["n"],
@@ -208,6 +209,11 @@ def write_fixture(fx: dict, path: str) -> None:
     for name, mats in (("plant", fx["plant"]), ("feedback", fx["feedback"])):
         for tag, m in zip("abcd", mats):
             rows[f"{name}_{tag}"] = np.ravel(m)
+    # G in modal form (as PMSModel.discrete_linear builds it), for examples/loop_speed.rs;
+    # latency.rs steps the dense plant_* matrices and ignores these lines.
+    g = modal_plant(fs=fx["fs"])
+    rows["modal_real"] = np.ravel(g.real)
+    rows["modal_pairs"] = np.ravel(g.pairs)
     with open(path, "w") as f:
         for name, vals in rows.items():
             f.write(name + " " + " ".join(repr(float(v)) for v in vals) + "\n")

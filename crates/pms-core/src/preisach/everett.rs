@@ -14,20 +14,34 @@ pub const EDGE_SNAP: f64 = 1e-9;
 
 /// `⌊x⌋` for the non-negative grid coordinates of the hot path (a saturating cast: negative
 /// and NaN give 0; callers clamp the top). libm's portable floor is far slower than this.
+/// Through `i64`: one `cvttsd2si` (the cast to `u64` costs two and a blend on x86-64); the
+/// same value for every `x < 2⁶³`, far above any grid.
 #[inline(always)]
 pub(crate) fn floor_u(x: f64) -> usize {
-    x as usize
+    let i = x as i64;
+    if i > 0 {
+        i as usize
+    } else {
+        0
+    }
 }
 
 /// `⌈x⌉` for non-negative `x` (0 for negative or NaN).
 #[inline(always)]
 pub(crate) fn ceil_u(x: f64) -> usize {
-    let p = x as usize;
-    if (p as f64) < x {
+    let p = floor_u(x);
+    if idx_f(p) < x {
         p + 1
     } else {
         p
     }
+}
+
+/// A grid index as f64, exact (`k ≤ n < 2⁵³`): through `i64`, one `cvtsi2sd` (x86-64 has no
+/// unsigned conversion before AVX-512, so `k as f64` costs four instructions).
+#[inline(always)]
+pub(crate) fn idx_f(k: usize) -> f64 {
+    k as i64 as f64
 }
 
 /// Square root: the hardware instruction with `std`, libm without.
@@ -203,7 +217,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
     pub fn to_grid(&self, u: f64) -> f64 {
         let x = (u - self.u_min) * self.inv_h;
         if self.interpolation == Interpolation::Step {
-            let r = floor_u(x + 0.5) as f64;
+            let r = idx_f(floor_u(x + 0.5));
             let d = x - r;
             if (-EDGE_SNAP..=EDGE_SNAP).contains(&d) {
                 return r;
@@ -218,7 +232,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
     pub fn from_grid(&self, x: f64) -> f64 {
         if x <= 0.0 {
             self.u_min
-        } else if x >= self.n as f64 {
+        } else if x >= idx_f(self.n) {
             self.u_max
         } else {
             (self.u_min + x * self.h).clamp(self.u_min, self.u_max)
@@ -232,7 +246,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
         if p >= self.n {
             (self.n - 1, 1.0)
         } else {
-            (p, x - p as f64)
+            (p, x - idx_f(p))
         }
     }
 
@@ -312,7 +326,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
     /// polynomial is needed (`K0 + 0·(…) = K0`, and only the order of the value is used).
     #[inline(always)]
     fn everett_edge_a(&self, kh: usize, b: f64, q: usize, t: f64) -> f64 {
-        let a = kh as f64;
+        let a = idx_f(kh);
         if kh >= self.n {
             return self.everett_linear(a, b);
         }
@@ -380,7 +394,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             let top = floor_u(hi).min(self.n);
             let mut l = ceil_u(lo).min(top);
             if off + (yb + self.c(l, qb)) >= y {
-                return l as f64;
+                return idx_f(l);
             }
             let mut step = 1;
             let mut r = (l + step).min(top);
@@ -398,7 +412,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
                     l = mid;
                 }
             }
-            return r as f64;
+            return idx_f(r);
         }
         // Gallop, then bisect, for the cell: E(max(lo, kl)) < d ≤ E(min(hi, kh)).
         let top = ceil_u(hi).min(self.n);
@@ -420,8 +434,8 @@ impl<T: AsRef<[f64]>> Everett<T> {
             }
         }
         let p = kl.min(self.n - 1);
-        let x_lo = lo.max(p as f64);
-        let x_hi = hi.min((p + 1) as f64);
+        let x_lo = lo.max(idx_f(p));
+        let x_hi = hi.min(idx_f(p + 1));
         let s = if q > p {
             0.0
         } else if q == p {
@@ -436,7 +450,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             let (k0, k1, k2) = poly_alpha_of(terms, t);
             positive_root(k2, k1, d - k0)
         };
-        (p as f64 + s).max(x_lo).min(x_hi)
+        (idx_f(p) + s).max(x_lo).min(x_hi)
     }
 
     /// Largest `x ∈ [lo, hi]` with `E(a, x) ≥ d` (falling branch from a maximum `a`), given
@@ -460,7 +474,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             let bottom = ceil_u(lo).min(self.n);
             let mut r = floor_u(hi).max(bottom);
             if off + (ya - self.c(pa, r)) <= y {
-                return r as f64;
+                return idx_f(r);
             }
             let mut step = 1;
             let mut l = r.saturating_sub(step).max(bottom);
@@ -478,29 +492,29 @@ impl<T: AsRef<[f64]>> Everett<T> {
                     r = mid;
                 }
             }
-            return l as f64;
+            return idx_f(l);
         }
         // Gallop down, then bisect, for the cell: E(a, max(lo, kl)) ≥ d > E(a, min(hi, kh)).
         let bottom = floor_u(lo);
         let mut kh = ceil_u(hi).min(self.n).max(bottom + 1);
         let mut step = 1;
         let mut kl = kh.saturating_sub(step).max(bottom);
-        while kl > bottom && self.everett_linear(a, kl as f64) < d {
+        while kl > bottom && self.everett_linear(a, idx_f(kl)) < d {
             kh = kl;
             step *= 2;
             kl = kh.saturating_sub(step).max(bottom);
         }
         while kh > kl + 1 {
             let mid = (kl + kh) / 2;
-            if self.everett_linear(a, mid as f64) >= d {
+            if self.everett_linear(a, idx_f(mid)) >= d {
                 kl = mid;
             } else {
                 kh = mid;
             }
         }
         let q = kl.min(self.n - 1);
-        let x_lo = lo.max(q as f64);
-        let x_hi = hi.min((q + 1) as f64);
+        let x_lo = lo.max(idx_f(q));
+        let x_hi = hi.min(idx_f(q + 1));
         let (p, s) = self.split(a);
         let t = if q > p {
             0.0
@@ -516,7 +530,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             let (k0, k1, k2) = poly_beta_of(terms, s);
             1.0 - positive_root(k2, k1, d - k0)
         };
-        (q as f64 + t).max(x_lo).min(x_hi)
+        (idx_f(q) + t).max(x_lo).min(x_hi)
     }
 }
 

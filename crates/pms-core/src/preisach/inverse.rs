@@ -7,7 +7,7 @@
 //! one nearest the current input is returned: the smallest input reaching the target on a rise,
 //! the largest on a fall. In step mode that is a grid edge. Targets beyond what the memory can
 //! reach clamp to `u_max` (above the saturated output) or `u_min` (below the offset).
-use super::everett::{ceil_u, floor_u, CellTerms, Everett};
+use super::everett::{ceil_u, floor_u, idx_f, CellTerms, Everett};
 use super::operator::PreisachOp;
 use super::staircase::Extremum;
 use super::Interpolation;
@@ -74,7 +74,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             let (mut base, mut lim) = if mem.top_is_min() {
                 (mem.get(k), if k >= 1 { Some(k - 1) } else { None })
             } else {
-                let bx = if step { ceil_u(x0) as f64 } else { x0 };
+                let bx = if step { idx_f(ceil_u(x0)) } else { x0 };
                 (Extremum { x: bx, y: z0 }, Some(k))
             };
             let mut lo = x0;
@@ -82,7 +82,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
                 let hi = match lim {
                     Some(l) => mem.get(l),
                     None => Extremum {
-                        x: tab.n() as f64,
+                        x: idx_f(tab.n()),
                         y: tab.total(),
                     },
                 };
@@ -90,7 +90,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
                     return tab.solve_rise(base.x, lo, hi.x, base.y, y, cell);
                 }
                 match lim {
-                    None => return tab.n() as f64,
+                    None => return idx_f(tab.n()),
                     Some(l) => {
                         // The target lies beyond this maximum: it is wiped out, go one level down.
                         base = mem.get(l - 1);
@@ -101,7 +101,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             }
         } else {
             let (mut base, mut lim) = if mem.top_is_min() {
-                let bx = if step { floor_u(x0) as f64 } else { x0 };
+                let bx = if step { idx_f(floor_u(x0)) } else { x0 };
                 (Extremum { x: bx, y: z0 }, k)
             } else {
                 (mem.get(k), k - 1)

@@ -1,5 +1,5 @@
 //! Γ: the Preisach operator (V → µm), an Everett table plus a staircase.
-use super::everett::{ceil_u, floor_u, CellTerms, Everett};
+use super::everett::{ceil_u, floor_u, idx_f, CellTerms, Everett};
 use super::staircase::{Extremum, Staircase};
 use super::{Interpolation, PreisachError};
 use crate::process::Process;
@@ -69,8 +69,8 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
     fn quantise(&self, x: f64, is_max: bool) -> f64 {
         match self.table.interpolation() {
             Interpolation::Linear => x,
-            Interpolation::Step if is_max => floor_u(x) as f64,
-            Interpolation::Step => ceil_u(x) as f64,
+            Interpolation::Step if is_max => idx_f(floor_u(x)),
+            Interpolation::Step => idx_f(ceil_u(x)),
         }
     }
 
@@ -101,7 +101,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
     /// Move the input to `x` (grid units, finite) and return the new relay sum.
     #[inline]
     pub(crate) fn step_grid(&mut self, x: f64) -> f64 {
-        let n = self.table.n() as f64;
+        let n = idx_f(self.table.n());
         if x <= 0.0 {
             self.mem.reset_low();
             self.x = 0.0;
