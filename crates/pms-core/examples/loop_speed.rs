@@ -6,6 +6,8 @@
 //! FIXTURE is the text file of benches/run.py (`write_fixture`); when it has `modal_real` /
 //! `modal_pairs` lines, G is stepped in that modal form (as `PMSModel.discrete_linear` builds
 //! it), else as the dense `plant_*` state space. CPU time from /proc/thread-self/schedstat.
+//! With `NO_INV` set in the environment the controller has no Γ̂⁻¹ (the feed-forward signal
+//! goes to the amplifier as it is): not the same loop, only what the rest of it costs.
 use pms_core::composite::{closed_loop, Composite, CompositeConfig, LoopBuffers};
 use pms_core::lti::{Lti, Modal, Sos, StateSpace};
 use pms_core::plant::Plant;
@@ -72,7 +74,11 @@ fn main() {
     let ctl0 = Composite::new(
         Some(Lti::Sos(Sos::new(&rows(get("prefilter"))).unwrap())),
         Some(Lti::Sos(Sos::new(&rows(get("inverse_filter"))).unwrap())),
-        Some(PreisachInverse::new(gamma.clone())),
+        if std::env::var("NO_INV").is_ok() {
+            None
+        } else {
+            Some(PreisachInverse::new(gamma.clone()))
+        },
         Some(ss("feedback")),
         cfg,
     )

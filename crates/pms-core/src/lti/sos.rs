@@ -216,16 +216,43 @@ impl<T: Float> SosState<T> {
     }
 }
 
-impl<T: Float> crate::process::SplitProcess<SosState<T>, T> for SosCoeffs<T> {
-    #[inline]
-    fn process(&self, state: &mut SosState<T>, x: T) -> T {
+impl<T: Float> SosCoeffs<T> {
+    /// One sample through exactly `N` sections: the section loop unrolled, with no loop
+    /// bookkeeping (the same operations in the same order as the general loop: bit-identical).
+    #[inline(always)]
+    fn process_n<const N: usize>(&self, state: &mut SosState<T>, x: T) -> T {
         let mut v = x;
-        for (sec, s) in self.sections().iter().zip(state.s.iter_mut()) {
-            let (y, next) = sec.step(*s, v);
-            *s = next;
+        for k in 0..N {
+            let (y, next) = self.sections[k].step(state.s[k], v);
+            state.s[k] = next;
             v = y;
         }
         v
+    }
+}
+
+impl<T: Float> crate::process::SplitProcess<SosState<T>, T> for SosCoeffs<T> {
+    /// One sample (per-sample callers such as the composite controller step every block once
+    /// per sample: the counts up to 6 take an unrolled path).
+    #[inline]
+    fn process(&self, state: &mut SosState<T>, x: T) -> T {
+        match self.n {
+            1 => self.process_n::<1>(state, x),
+            2 => self.process_n::<2>(state, x),
+            3 => self.process_n::<3>(state, x),
+            4 => self.process_n::<4>(state, x),
+            5 => self.process_n::<5>(state, x),
+            6 => self.process_n::<6>(state, x),
+            _ => {
+                let mut v = x;
+                for (sec, s) in self.sections().iter().zip(state.s.iter_mut()) {
+                    let (y, next) = sec.step(*s, v);
+                    *s = next;
+                    v = y;
+                }
+                v
+            }
+        }
     }
 }
 

@@ -62,19 +62,31 @@ fn sqrt(x: f64) -> f64 {
 /// cell (the common case: a small move on the same branch) takes them from registers/L1 instead
 /// of two table rows. Derived from the (immutable) table and keyed by the cell, so it is never
 /// stale and the value computed from it is the same, bit for bit. `p == usize::MAX`: no cell.
+///
+/// It also keeps the split (cell index and fraction, [`Everett::split`]) of the last branch
+/// base coordinate it was asked for, keyed by the coordinate's bits: a branch's base (the
+/// minimum a rise starts from, the maximum a fall starts from) stays the same for many steps,
+/// so every step of the branch and the inverse's search on it split it once, not each time.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct CellTerms {
     pub(crate) p: usize,
     pub(crate) q: usize,
     pub(crate) terms: (f64, f64, f64, f64, f64, f64),
+    /// `split(f64::from_bits(base_bits)) == (base_p, base_s)`.
+    base_bits: u64,
+    base_p: usize,
+    base_s: f64,
 }
 
 impl CellTerms {
-    /// No cell: every lookup goes to the table.
+    /// No cell: every lookup goes to the table (the split key 0.0 is split(0.0) = (0, 0)).
     pub(crate) const NONE: CellTerms = CellTerms {
         p: usize::MAX,
         q: usize::MAX,
         terms: (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        base_bits: 0,
+        base_p: 0,
+        base_s: 0.0,
     };
 }
 
@@ -250,6 +262,22 @@ impl<T: AsRef<[f64]>> Everett<T> {
         }
     }
 
+    /// [`Self::split`] of a branch base `x` through the cache in `cell` (the same value: the
+    /// cache holds split's result for the key's bits, and the table never changes).
+    #[inline(always)]
+    fn split_base(&self, x: f64, cell: &mut CellTerms) -> (usize, f64) {
+        let bits = x.to_bits();
+        if bits == cell.base_bits {
+            (cell.base_p, cell.base_s)
+        } else {
+            let (p, s) = self.split(x);
+            cell.base_bits = bits;
+            cell.base_p = p;
+            cell.base_s = s;
+            (p, s)
+        }
+    }
+
     /// Everett function `E(a, b)` (grid units, `0 ≤ b, a ≤ n`): the relay mass of
     /// `{b ≤ β ≤ α ≤ a}` — the output change of a rise from a minimum `b` to `a`, or of a fall
     /// from a maximum `a` to `b`.
@@ -277,12 +305,36 @@ impl<T: AsRef<[f64]>> Everett<T> {
 
     /// [`Self::everett`] through the cell cache `cell`: its terms are used when `(a, b)` falls
     /// in that cell, else they are loaded and the cache is refilled (same value, bit for bit:
-    /// the same expression of the same terms).
+    /// the same expression of the same terms). `b` is the branch base (a rise from the
+    /// minimum `b`): its split comes from the cache too.
     #[inline(always)]
-    pub(crate) fn everett_cached(&self, a: f64, b: f64, cell: &mut CellTerms) -> f64 {
+    pub(crate) fn everett_rise_cached(&self, a: f64, b: f64, cell: &mut CellTerms) -> f64 {
         match self.interpolation {
             Interpolation::Step => self.everett_step(a, b),
-            Interpolation::Linear => self.everett_linear_with(a, b, cell),
+            Interpolation::Linear => {
+                if a.partial_cmp(&b) != Some(core::cmp::Ordering::Greater) {
+                    return 0.0;
+                }
+                let ps = self.split(a);
+                let qt = self.split_base(b, cell);
+                self.everett_linear_split(ps, qt, cell)
+            }
+        }
+    }
+
+    /// As [`Self::everett_rise_cached`] for a fall from the maximum `a` (the base) to `b`.
+    #[inline(always)]
+    pub(crate) fn everett_fall_cached(&self, a: f64, b: f64, cell: &mut CellTerms) -> f64 {
+        match self.interpolation {
+            Interpolation::Step => self.everett_step(a, b),
+            Interpolation::Linear => {
+                if a.partial_cmp(&b) != Some(core::cmp::Ordering::Greater) {
+                    return 0.0;
+                }
+                let ps = self.split_base(a, cell);
+                let qt = self.split(b);
+                self.everett_linear_split(ps, qt, cell)
+            }
         }
     }
 
@@ -298,7 +350,9 @@ impl<T: AsRef<[f64]>> Everett<T> {
             cell.terms
         } else {
             let terms = self.cell_terms(p, q);
-            *cell = CellTerms { p, q, terms };
+            cell.p = p;
+            cell.q = q;
+            cell.terms = terms;
             terms
         }
     }
@@ -309,8 +363,17 @@ impl<T: AsRef<[f64]>> Everett<T> {
         if a.partial_cmp(&b) != Some(core::cmp::Ordering::Greater) {
             return 0.0;
         }
-        let (p, s) = self.split(a);
-        let (q, t) = self.split(b);
+        self.everett_linear_split(self.split(a), self.split(b), cell)
+    }
+
+    /// `E(a, b)`, `a > b`, from `(p, s) = split(a)` and `(q, t) = split(b)`.
+    #[inline(always)]
+    fn everett_linear_split(
+        &self,
+        (p, s): (usize, f64),
+        (q, t): (usize, f64),
+        cell: &mut CellTerms,
+    ) -> f64 {
         if p == q {
             // Both ends in one diagonal half-cell (area ½, density 2w): 2w·(s − t)²/2.
             let d = s - t;
@@ -343,6 +406,26 @@ impl<T: AsRef<[f64]>> Everett<T> {
         let col = (self.c(kh, q) - full - wqq).max(0.0);
         let v = 1.0 - t;
         full + v * (col + wqq * v)
+    }
+
+    /// `E(a, k)` at a grid edge `b = k` with `(p, s) = split(a)`, for the comparisons of the
+    /// falling search: `everett_linear(a, k)` without its two splits (`split(k) = (k, 0)` for
+    /// `k < n`): the same expressions of the same terms, bit for bit.
+    #[inline(always)]
+    fn everett_edge_b(&self, a: f64, p: usize, s: f64, k: usize) -> f64 {
+        let b = idx_f(k);
+        if k >= self.n {
+            return self.everett_linear(a, b);
+        }
+        if a.partial_cmp(&b) != Some(core::cmp::Ordering::Greater) {
+            return 0.0;
+        }
+        if p == k {
+            let d = s - 0.0;
+            return self.wt(p, p) * d * d;
+        }
+        let c = poly_alpha_of(self.cell_terms(p, k), 0.0);
+        c.0 + s * (c.1 + s * c.2)
     }
 
     /// Coefficients `(K0, K1, K2)` of `E(p + s, q + t) = K0 + K1 s + K2 s²` for `q < p`.
@@ -417,7 +500,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
         // Gallop, then bisect, for the cell: E(max(lo, kl)) < d ≤ E(min(hi, kh)).
         let top = ceil_u(hi).min(self.n);
         let mut kl = floor_u(lo).min(self.n - 1);
-        let (q, t) = self.split(b);
+        let (q, t) = self.split_base(b, cell);
         let mut step = 1;
         let mut kh = (kl + step).min(top);
         while kh < top && self.everett_edge_a(kh, b, q, t) < d {
@@ -497,16 +580,17 @@ impl<T: AsRef<[f64]>> Everett<T> {
         // Gallop down, then bisect, for the cell: E(a, max(lo, kl)) ≥ d > E(a, min(hi, kh)).
         let bottom = floor_u(lo);
         let mut kh = ceil_u(hi).min(self.n).max(bottom + 1);
+        let (p, s) = self.split_base(a, cell);
         let mut step = 1;
         let mut kl = kh.saturating_sub(step).max(bottom);
-        while kl > bottom && self.everett_linear(a, idx_f(kl)) < d {
+        while kl > bottom && self.everett_edge_b(a, p, s, kl) < d {
             kh = kl;
             step *= 2;
             kl = kh.saturating_sub(step).max(bottom);
         }
         while kh > kl + 1 {
             let mid = (kl + kh) / 2;
-            if self.everett_linear(a, idx_f(mid)) >= d {
+            if self.everett_edge_b(a, p, s, mid) >= d {
                 kl = mid;
             } else {
                 kh = mid;
@@ -515,7 +599,6 @@ impl<T: AsRef<[f64]>> Everett<T> {
         let q = kl.min(self.n - 1);
         let x_lo = lo.max(idx_f(q));
         let x_hi = hi.min(idx_f(q + 1));
-        let (p, s) = self.split(a);
         let t = if q > p {
             0.0
         } else if q == p {

@@ -56,16 +56,19 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
     }
 
     /// The input (grid units) whose application from the current memory gives output `y`.
-    /// `cell`: the forward's cell cache, used for and refilled with the solution's cell.
+    /// The forward's cell cache is used for and refilled with the solution's cell (its
+    /// fields borrowed apart, so that the cache is not copied out and back every step).
     #[inline(always)]
-    fn solve(&self, y: f64, cell: &mut CellTerms) -> f64 {
-        let z = y - self.fwd.table.offset();
-        let f = &self.fwd;
+    fn solve(&mut self, y: f64) -> f64 {
+        let f = &mut self.fwd;
         let tab: &Everett<T> = &f.table;
         let mem = &f.mem;
+        let cell: &mut CellTerms = &mut f.cell;
+        let z = y - tab.offset();
         let step = tab.interpolation() == Interpolation::Step;
         let (x0, z0) = (f.x, f.z);
-        if y == f.output() || z == z0 {
+        // `tab.offset() + z0` is `f.output()`.
+        if y == tab.offset() + z0 || z == z0 {
             return x0;
         }
         let k = mem.top();
@@ -133,9 +136,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> Process<f64>
             self.fault = true;
             return self.output();
         }
-        let mut cell = self.fwd.cell;
-        let x = self.solve(y, &mut cell);
-        self.fwd.cell = cell;
+        let x = self.solve(y);
         let u = self.fwd.table.from_grid(x);
         // Advance the memory exactly as Γ will see `u` (`process` without its finiteness test:
         // `u` is always in [u_min, u_max]); its lookup finds the solved cell in the cache.

@@ -99,7 +99,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
     }
 
     /// Move the input to `x` (grid units, finite) and return the new relay sum.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn step_grid(&mut self, x: f64) -> f64 {
         let n = idx_f(self.table.n());
         if x <= 0.0 {
@@ -138,14 +138,14 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
                 k -= 2;
             }
             let base = self.mem.get(k);
-            base.y + self.table.everett_cached(x, base.x, &mut self.cell)
+            base.y + self.table.everett_rise_cached(x, base.x, &mut self.cell)
         } else {
             while k >= 3 && x <= self.mem.get(k - 1).x {
                 self.mem.pop2();
                 k -= 2;
             }
             let base = self.mem.get(k);
-            base.y - self.table.everett_cached(base.x, x, &mut self.cell)
+            base.y - self.table.everett_fall_cached(base.x, x, &mut self.cell)
         };
         self.x = x;
         self.z = z;
