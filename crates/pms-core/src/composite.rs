@@ -148,6 +148,7 @@ where
 
     /// One sample: reference `r` (µm, already advanced by any preview) and measurement `y` (µm)
     /// → u (V), within [u_min, u_max].
+    #[inline(always)]
     pub fn step(&mut self, r: f64, y: f64) -> f64 {
         if !(r.is_finite() && y.is_finite()) {
             self.fault = true;

@@ -136,7 +136,7 @@ impl<H: Process<f64>, L: Lookahead> Plant<H, L> {
     }
 
     /// Apply u[k] and advance to k + 1.
-    #[inline]
+    #[inline(always)]
     pub fn advance(&mut self, u: f64) {
         let v = self.amplifier(u);
         let w = self.hysteresis.process(v);

@@ -130,7 +130,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> Process<f64>
     for PreisachInverseOp<T, S>
 {
     /// Target output (µm) → input (V). A NaN/inf target holds the last input and sets the fault.
-    #[inline]
+    #[inline(always)]
     fn process(&mut self, y: f64) -> f64 {
         if !y.is_finite() {
             self.fault = true;

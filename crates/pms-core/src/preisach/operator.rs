@@ -156,7 +156,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
 impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> Process<f64> for PreisachOp<T, S> {
     /// One input sample (V) → output (µm). Inputs beyond `[u_min, u_max]` saturate (and wipe
     /// the memory); a NaN/inf input holds the last output and sets the fault flag.
-    #[inline]
+    #[inline(always)]
     fn process(&mut self, u: f64) -> f64 {
         if !u.is_finite() {
             self.fault = true;
