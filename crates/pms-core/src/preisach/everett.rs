@@ -37,6 +37,27 @@ pub(crate) fn ceil_u(x: f64) -> usize {
     }
 }
 
+/// `max(a, b)` of non-NaN values (one `maxsd`; `f64::max` also handles NaN, a compare and a
+/// blend more). The hot path's operands are finite and never −0, so it equals `a.max(b)`.
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `min(a, b)` of non-NaN values, as [`fmax`].
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
 /// A grid index as f64, exact (`k ≤ n < 2⁵³`): through `i64`, one `cvtsi2sd` (x86-64 has no
 /// unsigned conversion before AVX-512, so `k as f64` costs four instructions).
 #[inline(always)]
@@ -403,7 +424,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
         // K0 of poly_alpha: full + v·(col + wqq·v), col = (C[p][q] − full − wqq)⁺.
         let full = self.c(kh, q + 1);
         let wqq = self.wt(q, q);
-        let col = (self.c(kh, q) - full - wqq).max(0.0);
+        let col = fmax(self.c(kh, q) - full - wqq, 0.0);
         let v = 1.0 - t;
         full + v * (col + wqq * v)
     }
@@ -450,8 +471,8 @@ impl<T: AsRef<[f64]>> Everett<T> {
         let full = self.c(p, q + 1);
         let wpp = self.wt(p, p);
         let wqq = self.wt(q, q);
-        let row = (self.c(p + 1, q + 1) - full - wpp).max(0.0);
-        let col = (self.c(p, q) - full - wqq).max(0.0);
+        let row = fmax(self.c(p + 1, q + 1) - full - wpp, 0.0);
+        let col = fmax(self.c(p, q) - full - wqq, 0.0);
         (full, row, col, self.wt(p, q), wpp, wqq)
     }
 
@@ -517,8 +538,8 @@ impl<T: AsRef<[f64]>> Everett<T> {
             }
         }
         let p = kl.min(self.n - 1);
-        let x_lo = lo.max(idx_f(p));
-        let x_hi = hi.min(idx_f(p + 1));
+        let x_lo = fmax(lo, idx_f(p));
+        let x_hi = fmin(hi, idx_f(p + 1));
         let s = if q > p {
             0.0
         } else if q == p {
@@ -533,7 +554,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             let (k0, k1, k2) = poly_alpha_of(terms, t);
             positive_root(k2, k1, d - k0)
         };
-        (idx_f(p) + s).max(x_lo).min(x_hi)
+        fmin(fmax(idx_f(p) + s, x_lo), x_hi)
     }
 
     /// Largest `x ∈ [lo, hi]` with `E(a, x) ≥ d` (falling branch from a maximum `a`), given
@@ -597,8 +618,8 @@ impl<T: AsRef<[f64]>> Everett<T> {
             }
         }
         let q = kl.min(self.n - 1);
-        let x_lo = lo.max(idx_f(q));
-        let x_hi = hi.min(idx_f(q + 1));
+        let x_lo = fmax(lo, idx_f(q));
+        let x_hi = fmin(hi, idx_f(q + 1));
         let t = if q > p {
             0.0
         } else if q == p {
@@ -613,7 +634,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             let (k0, k1, k2) = poly_beta_of(terms, s);
             1.0 - positive_root(k2, k1, d - k0)
         };
-        (idx_f(q) + t).max(x_lo).min(x_hi)
+        fmin(fmax(idx_f(q) + t, x_lo), x_hi)
     }
 }
 
