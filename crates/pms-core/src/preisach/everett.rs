@@ -97,6 +97,12 @@ pub(crate) struct CellTerms {
     base_bits: u64,
     base_p: usize,
     base_s: f64,
+    /// `rise_k` = `(K0, K1, K2)` of cell `rise_p` on the rise from the base of bits
+    /// `rise_bits` (`E(p + s, b) = K0 + s·(K1 + s·K2)`, see `poly_alpha`): a rise's every step
+    /// in one cell, and the inverse's solve there, share one polynomial.
+    rise_p: usize,
+    rise_bits: u64,
+    rise_k: (f64, f64, f64),
 }
 
 impl CellTerms {
@@ -108,6 +114,9 @@ impl CellTerms {
         base_bits: 0,
         base_p: 0,
         base_s: 0.0,
+        rise_p: usize::MAX,
+        rise_bits: 0,
+        rise_k: (0.0, 0.0, 0.0),
     };
 }
 
@@ -336,10 +345,38 @@ impl<T: AsRef<[f64]>> Everett<T> {
                 if a.partial_cmp(&b) != Some(core::cmp::Ordering::Greater) {
                     return 0.0;
                 }
-                let ps = self.split(a);
-                let qt = self.split_base(b, cell);
-                self.everett_linear_split(ps, qt, cell)
+                let (p, s) = self.split(a);
+                let (q, t) = self.split_base(b, cell);
+                if p == q {
+                    // as everett_linear_split
+                    let d = s - t;
+                    return self.wt(p, p) * d * d;
+                }
+                let k = self.rise_poly(p, q, t, b.to_bits(), cell);
+                k.0 + s * (k.1 + s * k.2)
             }
+        }
+    }
+
+    /// `poly_alpha(p, q, t)` for `q < p`, `(q, t) = split(b)`, `bits = b.to_bits()`, through
+    /// the rise cache in `cell` (keyed by `(p, bits)`, which determine `q` and `t`).
+    #[inline(always)]
+    fn rise_poly(
+        &self,
+        p: usize,
+        q: usize,
+        t: f64,
+        bits: u64,
+        cell: &mut CellTerms,
+    ) -> (f64, f64, f64) {
+        if p == cell.rise_p && bits == cell.rise_bits {
+            cell.rise_k
+        } else {
+            let k = poly_alpha_of(self.terms_cached(p, q, cell), t);
+            cell.rise_p = p;
+            cell.rise_bits = bits;
+            cell.rise_k = k;
+            k
         }
     }
 
@@ -550,8 +587,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
                 0.0
             }
         } else {
-            let terms = self.terms_cached(p, q, cell);
-            let (k0, k1, k2) = poly_alpha_of(terms, t);
+            let (k0, k1, k2) = self.rise_poly(p, q, t, b.to_bits(), cell);
             positive_root(k2, k1, d - k0)
         };
         fmin(fmax(idx_f(p) + s, x_lo), x_hi)
