@@ -103,6 +103,20 @@ pub(crate) struct CellTerms {
     rise_p: usize,
     rise_bits: u64,
     rise_k: (f64, f64, f64),
+    /// `fall_k` = `(K0, K1, K2)` of `poly_beta` in cell row `fall_q` on the fall from the
+    /// base of bits `fall_bits` (the inverse's in-cell solve of a fall).
+    fall_q: usize,
+    fall_bits: u64,
+    fall_k: (f64, f64, f64),
+    /// The first comparison of the inverse's searches, cached by its arguments:
+    /// `edge_a_v = everett_edge_a(edge_a_k, b)` for `b` of bits `edge_a_bits` (rising), and
+    /// `edge_b_v = everett_edge_b(a, edge_b_k)` for `a` of bits `edge_b_bits` (falling).
+    edge_a_k: usize,
+    edge_a_bits: u64,
+    edge_a_v: f64,
+    edge_b_k: usize,
+    edge_b_bits: u64,
+    edge_b_v: f64,
 }
 
 impl CellTerms {
@@ -117,6 +131,15 @@ impl CellTerms {
         rise_p: usize::MAX,
         rise_bits: 0,
         rise_k: (0.0, 0.0, 0.0),
+        fall_q: usize::MAX,
+        fall_bits: 0,
+        fall_k: (0.0, 0.0, 0.0),
+        edge_a_k: usize::MAX,
+        edge_a_bits: 0,
+        edge_a_v: 0.0,
+        edge_b_k: usize::MAX,
+        edge_b_bits: 0,
+        edge_b_v: 0.0,
     };
 }
 
@@ -486,6 +509,58 @@ impl<T: AsRef<[f64]>> Everett<T> {
         c.0 + s * (c.1 + s * c.2)
     }
 
+    /// [`Self::everett_edge_a`] through its cache in `cell` (keyed by `kh` and `b`'s bits).
+    #[inline(always)]
+    fn edge_a_cached(&self, kh: usize, b: f64, q: usize, t: f64, cell: &mut CellTerms) -> f64 {
+        let bits = b.to_bits();
+        if kh == cell.edge_a_k && bits == cell.edge_a_bits {
+            cell.edge_a_v
+        } else {
+            let v = self.everett_edge_a(kh, b, q, t);
+            cell.edge_a_k = kh;
+            cell.edge_a_bits = bits;
+            cell.edge_a_v = v;
+            v
+        }
+    }
+
+    /// [`Self::everett_edge_b`] through its cache in `cell` (keyed by `k` and `a`'s bits).
+    #[inline(always)]
+    fn edge_b_cached(&self, a: f64, p: usize, s: f64, k: usize, cell: &mut CellTerms) -> f64 {
+        let bits = a.to_bits();
+        if k == cell.edge_b_k && bits == cell.edge_b_bits {
+            cell.edge_b_v
+        } else {
+            let v = self.everett_edge_b(a, p, s, k);
+            cell.edge_b_k = k;
+            cell.edge_b_bits = bits;
+            cell.edge_b_v = v;
+            v
+        }
+    }
+
+    /// `poly_beta(p, q, s)` for `q < p`, `(p, s) = split(a)`, `bits = a.to_bits()`, through
+    /// the fall cache in `cell` (keyed by `(q, bits)`, which determine `p` and `s`).
+    #[inline(always)]
+    fn fall_poly(
+        &self,
+        p: usize,
+        q: usize,
+        s: f64,
+        bits: u64,
+        cell: &mut CellTerms,
+    ) -> (f64, f64, f64) {
+        if q == cell.fall_q && bits == cell.fall_bits {
+            cell.fall_k
+        } else {
+            let k = poly_beta_of(self.terms_cached(p, q, cell), s);
+            cell.fall_q = q;
+            cell.fall_bits = bits;
+            cell.fall_k = k;
+            k
+        }
+    }
+
     /// Coefficients `(K0, K1, K2)` of `E(p + s, q + t) = K0 + K1 s + K2 s²` for `q < p`.
     #[inline(always)]
     #[allow(dead_code)]
@@ -561,7 +636,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
         let (q, t) = self.split_base(b, cell);
         let mut step = 1;
         let mut kh = (kl + step).min(top);
-        while kh < top && self.everett_edge_a(kh, b, q, t) < d {
+        while kh < top && self.edge_a_cached(kh, b, q, t, cell) < d {
             kl = kh;
             step *= 2;
             kh = (kl + step).min(top);
@@ -640,7 +715,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
         let (p, s) = self.split_base(a, cell);
         let mut step = 1;
         let mut kl = kh.saturating_sub(step).max(bottom);
-        while kl > bottom && self.everett_edge_b(a, p, s, kl) < d {
+        while kl > bottom && self.edge_b_cached(a, p, s, kl, cell) < d {
             kh = kl;
             step *= 2;
             kl = kh.saturating_sub(step).max(bottom);
@@ -666,8 +741,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
                 1.0
             }
         } else {
-            let terms = self.terms_cached(p, q, cell);
-            let (k0, k1, k2) = poly_beta_of(terms, s);
+            let (k0, k1, k2) = self.fall_poly(p, q, s, a.to_bits(), cell);
             1.0 - positive_root(k2, k1, d - k0)
         };
         fmin(fmax(idx_f(q) + t, x_lo), x_hi)
