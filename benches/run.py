@@ -328,6 +328,12 @@ def bench_lti(q: bool, fx: dict) -> None:
     header("LTI steppers vs scipy / numba (ns/sample; same coefficients, same input)")
     m = 200_000 if q else 1_000_000
     reps = 5 if q else 9
+    # The SOS rows take ~6 ms a repeat, and pms and sosfilt differ by only 1.1-1.8x there
+    # (both at the latency of one section's recursion for few sections): 9 repeats left a
+    # median that moved ±10 % between rows of the same computation on a loaded machine (the
+    # fixture's 3- and 5-section rows missed while the 3- and 5-section rows met). 25 cost
+    # ~2 s more.
+    sos_reps = 9 if q else 25
     x = np.random.default_rng(1).standard_normal(m)
     filters = [
         (f"SosFilter {k} section{'s' * (k > 1)}", signal.butter(2 * k, 0.1, output="sos"))
@@ -347,7 +353,7 @@ def bench_lti(q: bool, fx: dict) -> None:
                 Case(lambda f=f: f.apply(x), m, f.reset),
                 Case(lambda sos=sos: signal.sosfilt(sos, x), m),
             ],
-            reps,
+            sos_reps,
         )
         add(
             "lti",
@@ -395,7 +401,8 @@ def bench_lti(q: bool, fx: dict) -> None:
                     ),
                 )
             )
-        timed = interleaved(cases, max(3, reps // 2) if order == 14 else reps)
+        # all 9 repeats at order 14 too (4 left its 1.2x verdict to the spread: ~5 s more)
+        timed = interleaved(cases, reps)
         t_modal, t_dense, t_lf, t_dl = timed[:4]
         nb = [("numba SS loop", timed[4])] if nb_ok else []
         lf_note = f"lfilter: tf of G, max |root| {rho:.4f} (diverges; speed only)"
