@@ -303,8 +303,10 @@ impl<T: Float> Sos<T> {
     fn block_n<const N: usize>(&mut self, x: &[T], y: &mut [T]) {
         let len = x.len().min(y.len());
         // Beyond ~10 sections the skewed loop's registers (inputs, outputs, states) no longer
-        // fit the 16 SIMD registers and it spills; the plain order is faster there.
-        if N > SKEW_MAX {
+        // fit the 16 SIMD registers and it spills; the plain order is faster there. At exactly
+        // 3 sections the plain order is faster too (CPU time of `examples/modal_speed sos 3`,
+        // 10⁸ samples: 3.9 against 4.6 ns/sample; 1, 2 equal, 4-10 faster skewed).
+        if N > SKEW_MAX || N == 3 {
             return self.block_plain::<N>(x, y);
         }
         if len < N {
