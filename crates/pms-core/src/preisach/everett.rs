@@ -14,20 +14,55 @@ pub const EDGE_SNAP: f64 = 1e-9;
 
 /// `⌊x⌋` for the non-negative grid coordinates of the hot path (a saturating cast: negative
 /// and NaN give 0; callers clamp the top). libm's portable floor is far slower than this.
+/// Through `i64`: one `cvttsd2si` (the cast to `u64` costs two and a blend on x86-64); the
+/// same value for every `x < 2⁶³`, far above any grid.
 #[inline(always)]
 pub(crate) fn floor_u(x: f64) -> usize {
-    x as usize
+    let i = x as i64;
+    if i > 0 {
+        i as usize
+    } else {
+        0
+    }
 }
 
 /// `⌈x⌉` for non-negative `x` (0 for negative or NaN).
 #[inline(always)]
 pub(crate) fn ceil_u(x: f64) -> usize {
-    let p = x as usize;
-    if (p as f64) < x {
+    let p = floor_u(x);
+    if idx_f(p) < x {
         p + 1
     } else {
         p
     }
+}
+
+/// `max(a, b)` of non-NaN values (one `maxsd`; `f64::max` also handles NaN, a compare and a
+/// blend more). The hot path's operands are finite and never −0, so it equals `a.max(b)`.
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `min(a, b)` of non-NaN values, as [`fmax`].
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// A grid index as f64, exact (`k ≤ n < 2⁵³`): through `i64`, one `cvtsi2sd` (x86-64 has no
+/// unsigned conversion before AVX-512, so `k as f64` costs four instructions).
+#[inline(always)]
+pub(crate) fn idx_f(k: usize) -> f64 {
+    k as i64 as f64
 }
 
 /// Square root: the hardware instruction with `std`, libm without.
@@ -48,19 +83,63 @@ fn sqrt(x: f64) -> f64 {
 /// cell (the common case: a small move on the same branch) takes them from registers/L1 instead
 /// of two table rows. Derived from the (immutable) table and keyed by the cell, so it is never
 /// stale and the value computed from it is the same, bit for bit. `p == usize::MAX`: no cell.
+///
+/// It also keeps the split (cell index and fraction, [`Everett::split`]) of the last branch
+/// base coordinate it was asked for, keyed by the coordinate's bits: a branch's base (the
+/// minimum a rise starts from, the maximum a fall starts from) stays the same for many steps,
+/// so every step of the branch and the inverse's search on it split it once, not each time.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct CellTerms {
     pub(crate) p: usize,
     pub(crate) q: usize,
     pub(crate) terms: (f64, f64, f64, f64, f64, f64),
+    /// `split(f64::from_bits(base_bits)) == (base_p, base_s)`.
+    base_bits: u64,
+    base_p: usize,
+    base_s: f64,
+    /// `rise_k` = `(K0, K1, K2)` of cell `rise_p` on the rise from the base of bits
+    /// `rise_bits` (`E(p + s, b) = K0 + s·(K1 + s·K2)`, see `poly_alpha`): a rise's every step
+    /// in one cell, and the inverse's solve there, share one polynomial.
+    rise_p: usize,
+    rise_bits: u64,
+    rise_k: (f64, f64, f64),
+    /// `fall_k` = `(K0, K1, K2)` of `poly_beta` in cell row `fall_q` on the fall from the
+    /// base of bits `fall_bits` (the inverse's in-cell solve of a fall).
+    fall_q: usize,
+    fall_bits: u64,
+    fall_k: (f64, f64, f64),
+    /// The first comparison of the inverse's searches, cached by its arguments:
+    /// `edge_a_v = everett_edge_a(edge_a_k, b)` for `b` of bits `edge_a_bits` (rising), and
+    /// `edge_b_v = everett_edge_b(a, edge_b_k)` for `a` of bits `edge_b_bits` (falling).
+    edge_a_k: usize,
+    edge_a_bits: u64,
+    edge_a_v: f64,
+    edge_b_k: usize,
+    edge_b_bits: u64,
+    edge_b_v: f64,
 }
 
 impl CellTerms {
-    /// No cell: every lookup goes to the table.
+    /// No cell: every lookup goes to the table (the split key 0.0 is split(0.0) = (0, 0)).
     pub(crate) const NONE: CellTerms = CellTerms {
         p: usize::MAX,
         q: usize::MAX,
         terms: (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        base_bits: 0,
+        base_p: 0,
+        base_s: 0.0,
+        rise_p: usize::MAX,
+        rise_bits: 0,
+        rise_k: (0.0, 0.0, 0.0),
+        fall_q: usize::MAX,
+        fall_bits: 0,
+        fall_k: (0.0, 0.0, 0.0),
+        edge_a_k: usize::MAX,
+        edge_a_bits: 0,
+        edge_a_v: 0.0,
+        edge_b_k: usize::MAX,
+        edge_b_bits: 0,
+        edge_b_v: 0.0,
     };
 }
 
@@ -203,7 +282,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
     pub fn to_grid(&self, u: f64) -> f64 {
         let x = (u - self.u_min) * self.inv_h;
         if self.interpolation == Interpolation::Step {
-            let r = floor_u(x + 0.5) as f64;
+            let r = idx_f(floor_u(x + 0.5));
             let d = x - r;
             if (-EDGE_SNAP..=EDGE_SNAP).contains(&d) {
                 return r;
@@ -218,7 +297,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
     pub fn from_grid(&self, x: f64) -> f64 {
         if x <= 0.0 {
             self.u_min
-        } else if x >= self.n as f64 {
+        } else if x >= idx_f(self.n) {
             self.u_max
         } else {
             (self.u_min + x * self.h).clamp(self.u_min, self.u_max)
@@ -232,7 +311,23 @@ impl<T: AsRef<[f64]>> Everett<T> {
         if p >= self.n {
             (self.n - 1, 1.0)
         } else {
-            (p, x - p as f64)
+            (p, x - idx_f(p))
+        }
+    }
+
+    /// [`Self::split`] of a branch base `x` through the cache in `cell` (the same value: the
+    /// cache holds split's result for the key's bits, and the table never changes).
+    #[inline(always)]
+    fn split_base(&self, x: f64, cell: &mut CellTerms) -> (usize, f64) {
+        let bits = x.to_bits();
+        if bits == cell.base_bits {
+            (cell.base_p, cell.base_s)
+        } else {
+            let (p, s) = self.split(x);
+            cell.base_bits = bits;
+            cell.base_p = p;
+            cell.base_s = s;
+            (p, s)
         }
     }
 
@@ -263,12 +358,64 @@ impl<T: AsRef<[f64]>> Everett<T> {
 
     /// [`Self::everett`] through the cell cache `cell`: its terms are used when `(a, b)` falls
     /// in that cell, else they are loaded and the cache is refilled (same value, bit for bit:
-    /// the same expression of the same terms).
+    /// the same expression of the same terms). `b` is the branch base (a rise from the
+    /// minimum `b`): its split comes from the cache too.
     #[inline(always)]
-    pub(crate) fn everett_cached(&self, a: f64, b: f64, cell: &mut CellTerms) -> f64 {
+    pub(crate) fn everett_rise_cached(&self, a: f64, b: f64, cell: &mut CellTerms) -> f64 {
         match self.interpolation {
             Interpolation::Step => self.everett_step(a, b),
-            Interpolation::Linear => self.everett_linear_with(a, b, cell),
+            Interpolation::Linear => {
+                if a.partial_cmp(&b) != Some(core::cmp::Ordering::Greater) {
+                    return 0.0;
+                }
+                let (p, s) = self.split(a);
+                let (q, t) = self.split_base(b, cell);
+                if p == q {
+                    // as everett_linear_split
+                    let d = s - t;
+                    return self.wt(p, p) * d * d;
+                }
+                let k = self.rise_poly(p, q, t, b.to_bits(), cell);
+                k.0 + s * (k.1 + s * k.2)
+            }
+        }
+    }
+
+    /// `poly_alpha(p, q, t)` for `q < p`, `(q, t) = split(b)`, `bits = b.to_bits()`, through
+    /// the rise cache in `cell` (keyed by `(p, bits)`, which determine `q` and `t`).
+    #[inline(always)]
+    fn rise_poly(
+        &self,
+        p: usize,
+        q: usize,
+        t: f64,
+        bits: u64,
+        cell: &mut CellTerms,
+    ) -> (f64, f64, f64) {
+        if p == cell.rise_p && bits == cell.rise_bits {
+            cell.rise_k
+        } else {
+            let k = poly_alpha_of(self.terms_cached(p, q, cell), t);
+            cell.rise_p = p;
+            cell.rise_bits = bits;
+            cell.rise_k = k;
+            k
+        }
+    }
+
+    /// As [`Self::everett_rise_cached`] for a fall from the maximum `a` (the base) to `b`.
+    #[inline(always)]
+    pub(crate) fn everett_fall_cached(&self, a: f64, b: f64, cell: &mut CellTerms) -> f64 {
+        match self.interpolation {
+            Interpolation::Step => self.everett_step(a, b),
+            Interpolation::Linear => {
+                if a.partial_cmp(&b) != Some(core::cmp::Ordering::Greater) {
+                    return 0.0;
+                }
+                let ps = self.split_base(a, cell);
+                let qt = self.split(b);
+                self.everett_linear_split(ps, qt, cell)
+            }
         }
     }
 
@@ -284,7 +431,9 @@ impl<T: AsRef<[f64]>> Everett<T> {
             cell.terms
         } else {
             let terms = self.cell_terms(p, q);
-            *cell = CellTerms { p, q, terms };
+            cell.p = p;
+            cell.q = q;
+            cell.terms = terms;
             terms
         }
     }
@@ -295,8 +444,17 @@ impl<T: AsRef<[f64]>> Everett<T> {
         if a.partial_cmp(&b) != Some(core::cmp::Ordering::Greater) {
             return 0.0;
         }
-        let (p, s) = self.split(a);
-        let (q, t) = self.split(b);
+        self.everett_linear_split(self.split(a), self.split(b), cell)
+    }
+
+    /// `E(a, b)`, `a > b`, from `(p, s) = split(a)` and `(q, t) = split(b)`.
+    #[inline(always)]
+    fn everett_linear_split(
+        &self,
+        (p, s): (usize, f64),
+        (q, t): (usize, f64),
+        cell: &mut CellTerms,
+    ) -> f64 {
         if p == q {
             // Both ends in one diagonal half-cell (area ½, density 2w): 2w·(s − t)²/2.
             let d = s - t;
@@ -312,7 +470,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
     /// polynomial is needed (`K0 + 0·(…) = K0`, and only the order of the value is used).
     #[inline(always)]
     fn everett_edge_a(&self, kh: usize, b: f64, q: usize, t: f64) -> f64 {
-        let a = kh as f64;
+        let a = idx_f(kh);
         if kh >= self.n {
             return self.everett_linear(a, b);
         }
@@ -326,9 +484,81 @@ impl<T: AsRef<[f64]>> Everett<T> {
         // K0 of poly_alpha: full + v·(col + wqq·v), col = (C[p][q] − full − wqq)⁺.
         let full = self.c(kh, q + 1);
         let wqq = self.wt(q, q);
-        let col = (self.c(kh, q) - full - wqq).max(0.0);
+        let col = fmax(self.c(kh, q) - full - wqq, 0.0);
         let v = 1.0 - t;
         full + v * (col + wqq * v)
+    }
+
+    /// `E(a, k)` at a grid edge `b = k` with `(p, s) = split(a)`, for the comparisons of the
+    /// falling search: `everett_linear(a, k)` without its two splits (`split(k) = (k, 0)` for
+    /// `k < n`): the same expressions of the same terms, bit for bit.
+    #[inline(always)]
+    fn everett_edge_b(&self, a: f64, p: usize, s: f64, k: usize) -> f64 {
+        let b = idx_f(k);
+        if k >= self.n {
+            return self.everett_linear(a, b);
+        }
+        if a.partial_cmp(&b) != Some(core::cmp::Ordering::Greater) {
+            return 0.0;
+        }
+        if p == k {
+            let d = s - 0.0;
+            return self.wt(p, p) * d * d;
+        }
+        let c = poly_alpha_of(self.cell_terms(p, k), 0.0);
+        c.0 + s * (c.1 + s * c.2)
+    }
+
+    /// [`Self::everett_edge_a`] through its cache in `cell` (keyed by `kh` and `b`'s bits).
+    #[inline(always)]
+    fn edge_a_cached(&self, kh: usize, b: f64, q: usize, t: f64, cell: &mut CellTerms) -> f64 {
+        let bits = b.to_bits();
+        if kh == cell.edge_a_k && bits == cell.edge_a_bits {
+            cell.edge_a_v
+        } else {
+            let v = self.everett_edge_a(kh, b, q, t);
+            cell.edge_a_k = kh;
+            cell.edge_a_bits = bits;
+            cell.edge_a_v = v;
+            v
+        }
+    }
+
+    /// [`Self::everett_edge_b`] through its cache in `cell` (keyed by `k` and `a`'s bits).
+    #[inline(always)]
+    fn edge_b_cached(&self, a: f64, p: usize, s: f64, k: usize, cell: &mut CellTerms) -> f64 {
+        let bits = a.to_bits();
+        if k == cell.edge_b_k && bits == cell.edge_b_bits {
+            cell.edge_b_v
+        } else {
+            let v = self.everett_edge_b(a, p, s, k);
+            cell.edge_b_k = k;
+            cell.edge_b_bits = bits;
+            cell.edge_b_v = v;
+            v
+        }
+    }
+
+    /// `poly_beta(p, q, s)` for `q < p`, `(p, s) = split(a)`, `bits = a.to_bits()`, through
+    /// the fall cache in `cell` (keyed by `(q, bits)`, which determine `p` and `s`).
+    #[inline(always)]
+    fn fall_poly(
+        &self,
+        p: usize,
+        q: usize,
+        s: f64,
+        bits: u64,
+        cell: &mut CellTerms,
+    ) -> (f64, f64, f64) {
+        if q == cell.fall_q && bits == cell.fall_bits {
+            cell.fall_k
+        } else {
+            let k = poly_beta_of(self.terms_cached(p, q, cell), s);
+            cell.fall_q = q;
+            cell.fall_bits = bits;
+            cell.fall_k = k;
+            k
+        }
     }
 
     /// Coefficients `(K0, K1, K2)` of `E(p + s, q + t) = K0 + K1 s + K2 s²` for `q < p`.
@@ -353,8 +583,8 @@ impl<T: AsRef<[f64]>> Everett<T> {
         let full = self.c(p, q + 1);
         let wpp = self.wt(p, p);
         let wqq = self.wt(q, q);
-        let row = (self.c(p + 1, q + 1) - full - wpp).max(0.0);
-        let col = (self.c(p, q) - full - wqq).max(0.0);
+        let row = fmax(self.c(p + 1, q + 1) - full - wpp, 0.0);
+        let col = fmax(self.c(p, q) - full - wqq, 0.0);
         (full, row, col, self.wt(p, q), wpp, wqq)
     }
 
@@ -380,7 +610,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             let top = floor_u(hi).min(self.n);
             let mut l = ceil_u(lo).min(top);
             if off + (yb + self.c(l, qb)) >= y {
-                return l as f64;
+                return idx_f(l);
             }
             let mut step = 1;
             let mut r = (l + step).min(top);
@@ -398,15 +628,15 @@ impl<T: AsRef<[f64]>> Everett<T> {
                     l = mid;
                 }
             }
-            return r as f64;
+            return idx_f(r);
         }
         // Gallop, then bisect, for the cell: E(max(lo, kl)) < d ≤ E(min(hi, kh)).
         let top = ceil_u(hi).min(self.n);
         let mut kl = floor_u(lo).min(self.n - 1);
-        let (q, t) = self.split(b);
+        let (q, t) = self.split_base(b, cell);
         let mut step = 1;
         let mut kh = (kl + step).min(top);
-        while kh < top && self.everett_edge_a(kh, b, q, t) < d {
+        while kh < top && self.edge_a_cached(kh, b, q, t, cell) < d {
             kl = kh;
             step *= 2;
             kh = (kl + step).min(top);
@@ -420,8 +650,8 @@ impl<T: AsRef<[f64]>> Everett<T> {
             }
         }
         let p = kl.min(self.n - 1);
-        let x_lo = lo.max(p as f64);
-        let x_hi = hi.min((p + 1) as f64);
+        let x_lo = fmax(lo, idx_f(p));
+        let x_hi = fmin(hi, idx_f(p + 1));
         let s = if q > p {
             0.0
         } else if q == p {
@@ -432,11 +662,10 @@ impl<T: AsRef<[f64]>> Everett<T> {
                 0.0
             }
         } else {
-            let terms = self.terms_cached(p, q, cell);
-            let (k0, k1, k2) = poly_alpha_of(terms, t);
+            let (k0, k1, k2) = self.rise_poly(p, q, t, b.to_bits(), cell);
             positive_root(k2, k1, d - k0)
         };
-        (p as f64 + s).max(x_lo).min(x_hi)
+        fmin(fmax(idx_f(p) + s, x_lo), x_hi)
     }
 
     /// Largest `x ∈ [lo, hi]` with `E(a, x) ≥ d` (falling branch from a maximum `a`), given
@@ -460,7 +689,7 @@ impl<T: AsRef<[f64]>> Everett<T> {
             let bottom = ceil_u(lo).min(self.n);
             let mut r = floor_u(hi).max(bottom);
             if off + (ya - self.c(pa, r)) <= y {
-                return r as f64;
+                return idx_f(r);
             }
             let mut step = 1;
             let mut l = r.saturating_sub(step).max(bottom);
@@ -478,30 +707,30 @@ impl<T: AsRef<[f64]>> Everett<T> {
                     r = mid;
                 }
             }
-            return l as f64;
+            return idx_f(l);
         }
         // Gallop down, then bisect, for the cell: E(a, max(lo, kl)) ≥ d > E(a, min(hi, kh)).
         let bottom = floor_u(lo);
         let mut kh = ceil_u(hi).min(self.n).max(bottom + 1);
+        let (p, s) = self.split_base(a, cell);
         let mut step = 1;
         let mut kl = kh.saturating_sub(step).max(bottom);
-        while kl > bottom && self.everett_linear(a, kl as f64) < d {
+        while kl > bottom && self.edge_b_cached(a, p, s, kl, cell) < d {
             kh = kl;
             step *= 2;
             kl = kh.saturating_sub(step).max(bottom);
         }
         while kh > kl + 1 {
             let mid = (kl + kh) / 2;
-            if self.everett_linear(a, mid as f64) >= d {
+            if self.everett_edge_b(a, p, s, mid) >= d {
                 kl = mid;
             } else {
                 kh = mid;
             }
         }
         let q = kl.min(self.n - 1);
-        let x_lo = lo.max(q as f64);
-        let x_hi = hi.min((q + 1) as f64);
-        let (p, s) = self.split(a);
+        let x_lo = fmax(lo, idx_f(q));
+        let x_hi = fmin(hi, idx_f(q + 1));
         let t = if q > p {
             0.0
         } else if q == p {
@@ -512,11 +741,10 @@ impl<T: AsRef<[f64]>> Everett<T> {
                 1.0
             }
         } else {
-            let terms = self.terms_cached(p, q, cell);
-            let (k0, k1, k2) = poly_beta_of(terms, s);
+            let (k0, k1, k2) = self.fall_poly(p, q, s, a.to_bits(), cell);
             1.0 - positive_root(k2, k1, d - k0)
         };
-        (q as f64 + t).max(x_lo).min(x_hi)
+        fmin(fmax(idx_f(q) + t, x_lo), x_hi)
     }
 }
 

@@ -7,7 +7,7 @@
 //! one nearest the current input is returned: the smallest input reaching the target on a rise,
 //! the largest on a fall. In step mode that is a grid edge. Targets beyond what the memory can
 //! reach clamp to `u_max` (above the saturated output) or `u_min` (below the offset).
-use super::everett::{ceil_u, floor_u, CellTerms, Everett};
+use super::everett::{ceil_u, floor_u, idx_f, CellTerms, Everett};
 use super::operator::PreisachOp;
 use super::staircase::Extremum;
 use super::Interpolation;
@@ -56,16 +56,19 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
     }
 
     /// The input (grid units) whose application from the current memory gives output `y`.
-    /// `cell`: the forward's cell cache, used for and refilled with the solution's cell.
+    /// The forward's cell cache is used for and refilled with the solution's cell (its
+    /// fields borrowed apart, so that the cache is not copied out and back every step).
     #[inline(always)]
-    fn solve(&self, y: f64, cell: &mut CellTerms) -> f64 {
-        let z = y - self.fwd.table.offset();
-        let f = &self.fwd;
+    fn solve(&mut self, y: f64) -> f64 {
+        let f = &mut self.fwd;
         let tab: &Everett<T> = &f.table;
         let mem = &f.mem;
+        let cell: &mut CellTerms = &mut f.cell;
+        let z = y - tab.offset();
         let step = tab.interpolation() == Interpolation::Step;
         let (x0, z0) = (f.x, f.z);
-        if y == f.output() || z == z0 {
+        // `tab.offset() + z0` is `f.output()`.
+        if y == tab.offset() + z0 || z == z0 {
             return x0;
         }
         let k = mem.top();
@@ -74,7 +77,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             let (mut base, mut lim) = if mem.top_is_min() {
                 (mem.get(k), if k >= 1 { Some(k - 1) } else { None })
             } else {
-                let bx = if step { ceil_u(x0) as f64 } else { x0 };
+                let bx = if step { idx_f(ceil_u(x0)) } else { x0 };
                 (Extremum { x: bx, y: z0 }, Some(k))
             };
             let mut lo = x0;
@@ -82,7 +85,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
                 let hi = match lim {
                     Some(l) => mem.get(l),
                     None => Extremum {
-                        x: tab.n() as f64,
+                        x: idx_f(tab.n()),
                         y: tab.total(),
                     },
                 };
@@ -90,7 +93,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
                     return tab.solve_rise(base.x, lo, hi.x, base.y, y, cell);
                 }
                 match lim {
-                    None => return tab.n() as f64,
+                    None => return idx_f(tab.n()),
                     Some(l) => {
                         // The target lies beyond this maximum: it is wiped out, go one level down.
                         base = mem.get(l - 1);
@@ -101,7 +104,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachInverseO
             }
         } else {
             let (mut base, mut lim) = if mem.top_is_min() {
-                let bx = if step { floor_u(x0) as f64 } else { x0 };
+                let bx = if step { idx_f(floor_u(x0)) } else { x0 };
                 (Extremum { x: bx, y: z0 }, k)
             } else {
                 (mem.get(k), k - 1)
@@ -127,15 +130,13 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> Process<f64>
     for PreisachInverseOp<T, S>
 {
     /// Target output (µm) → input (V). A NaN/inf target holds the last input and sets the fault.
-    #[inline]
+    #[inline(always)]
     fn process(&mut self, y: f64) -> f64 {
         if !y.is_finite() {
             self.fault = true;
             return self.output();
         }
-        let mut cell = self.fwd.cell;
-        let x = self.solve(y, &mut cell);
-        self.fwd.cell = cell;
+        let x = self.solve(y);
         let u = self.fwd.table.from_grid(x);
         // Advance the memory exactly as Γ will see `u` (`process` without its finiteness test:
         // `u` is always in [u_min, u_max]); its lookup finds the solved cell in the cache.

@@ -1,5 +1,5 @@
 //! Γ: the Preisach operator (V → µm), an Everett table plus a staircase.
-use super::everett::{ceil_u, floor_u, CellTerms, Everett};
+use super::everett::{ceil_u, floor_u, idx_f, CellTerms, Everett};
 use super::staircase::{Extremum, Staircase};
 use super::{Interpolation, PreisachError};
 use crate::process::Process;
@@ -69,8 +69,8 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
     fn quantise(&self, x: f64, is_max: bool) -> f64 {
         match self.table.interpolation() {
             Interpolation::Linear => x,
-            Interpolation::Step if is_max => floor_u(x) as f64,
-            Interpolation::Step => ceil_u(x) as f64,
+            Interpolation::Step if is_max => idx_f(floor_u(x)),
+            Interpolation::Step => idx_f(ceil_u(x)),
         }
     }
 
@@ -99,9 +99,9 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
     }
 
     /// Move the input to `x` (grid units, finite) and return the new relay sum.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn step_grid(&mut self, x: f64) -> f64 {
-        let n = self.table.n() as f64;
+        let n = idx_f(self.table.n());
         if x <= 0.0 {
             self.mem.reset_low();
             self.x = 0.0;
@@ -138,14 +138,14 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
                 k -= 2;
             }
             let base = self.mem.get(k);
-            base.y + self.table.everett_cached(x, base.x, &mut self.cell)
+            base.y + self.table.everett_rise_cached(x, base.x, &mut self.cell)
         } else {
             while k >= 3 && x <= self.mem.get(k - 1).x {
                 self.mem.pop2();
                 k -= 2;
             }
             let base = self.mem.get(k);
-            base.y - self.table.everett_cached(base.x, x, &mut self.cell)
+            base.y - self.table.everett_fall_cached(base.x, x, &mut self.cell)
         };
         self.x = x;
         self.z = z;
@@ -156,7 +156,7 @@ impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> PreisachOp<T, S>
 impl<T: AsRef<[f64]>, S: AsRef<[Extremum]> + AsMut<[Extremum]>> Process<f64> for PreisachOp<T, S> {
     /// One input sample (V) → output (µm). Inputs beyond `[u_min, u_max]` saturate (and wipe
     /// the memory); a NaN/inf input holds the last output and sets the fault flag.
-    #[inline]
+    #[inline(always)]
     fn process(&mut self, u: f64) -> f64 {
         if !u.is_finite() {
             self.fault = true;
