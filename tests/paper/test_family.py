@@ -1,17 +1,19 @@
-"""Issue 11 on the bench family: the targets that hold today, measured as ``pms reproduce`` runs
-them (each bench identified from its own recording). Slow: run with ``pytest -m slow``.
+"""Issue 11 on the bench family: the targets, measured as ``pms reproduce`` runs them (each
+bench identified from its own recording). Slow: run with ``pytest -m slow``.
 
-Measured on 2026-12-15 (noise seed 0; D-K on the paper bench, one H∞ solve on the members):
+Measured on 2026-12-15 (`pms reproduce`, noise seed 0; D-K on the paper bench, one H∞ solve on
+the members), RMS in µm of the scored error on the true y:
 
-    bench            square20 composite   sine600 composite_ref   sine600 feedforward
-    paper_like       0.064 µm (F r − y)   0.022 µm (r − y)         0.030 µm
-    narrow_density   0.541                0.113                    1.819
-    delay_1          0.638                0.110                    1.668
-    delay_2_mode     1.194                0.114                    1.814
+    bench            square20 ff / composite   sine600 ff / composite_ref
+    paper_like       0.010 / 0.020             0.019 / 0.012
+    narrow_density   0.040 / 0.008             0.058 / 0.004
+    delay_1          0.041 / 0.012             0.073 / 0.005
 
-The tolerances below are those numbers with a margin of about 35 %; what misses (square20 ≤ 0.10
-and sine600 ≤ 0.05 on the members, the composite below feed-forward alone on the square) is
-reported in the family report, not asserted here.
+Targets: square20 composite ≤ 0.10, sine600 composite_ref ≤ 0.05. The tolerances below are the
+measured values with a margin of about 50 % (2× where the value is below 0.01 µm, the LVDT
+noise's RMS), so that a 2× regression fails. What misses (the paper bench's composite is worse
+than its feed-forward alone on the square; two_modes_disturbed's output disturbance) is in the
+family report, not asserted here.
 """
 
 from __future__ import annotations
@@ -24,38 +26,51 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def paper_bench():
-    return reproduce_family(["paper_like"], figures=False).reports["paper_like"]
+    return reproduce_family(["paper_like"], figures=False, learning=False).reports["paper_like"]
 
 
 @pytest.fixture(scope="module")
 def members():
-    fam = reproduce_family(["narrow_density", "delay_1"], method="mixsyn", figures=False)
+    fam = reproduce_family(
+        ["narrow_density", "delay_1"], method="mixsyn", figures=False, learning=False, jobs=2
+    )
     return fam.reports
+
+
+def _rms(rep, scenario, controller):
+    return rep.row(scenario, controller)["rms_um"]
 
 
 def test_paper_bench_targets(paper_bench):
     rep = paper_bench
-    assert rep.row("sine600", "composite_ref")["rms_um"] <= 0.05  # target; achieved 0.013
-    assert rep.row("sine600", "composite_ref")["rms_um"] <= 0.02  # margin ≈ 50 %
-    # square20 target (≤ 0.10) missed since the joint identification (0.064 with the
-    # two-pass one it replaced, which failed on half the held-out family seeds): achieved 0.144
-    assert rep.row("square20", "composite")["rms_um"] <= 0.18
+    assert _rms(rep, "sine600", "composite_ref") <= 0.02  # target 0.05; achieved 0.012
+    assert _rms(rep, "square20", "composite") <= 0.03  # target 0.10; achieved 0.020
+    assert _rms(rep, "square20", "feedforward") <= 0.015  # achieved 0.010
     # the reference-aware composite beats both single paths on the sine
-    c = rep.row("sine600", "composite_ref")["rms_um"]
-    assert c < rep.row("sine600", "feedforward")["rms_um"]
-    assert c < rep.row("sine600", "feedback")["rms_um"]
+    c = _rms(rep, "sine600", "composite_ref")
+    assert c < _rms(rep, "sine600", "feedforward")
+    assert c < _rms(rep, "sine600", "feedback")
     for r in rep.rows:
         assert not r["fault"]
         assert rep.bench["u_min_V"] <= r["u_min_V"] <= r["u_max_V"] <= rep.bench["u_max_V"]
 
 
-@pytest.mark.parametrize("name", ["narrow_density", "delay_1"])
-def test_members_sine_reference_aware(members, name):
-    """On members unlike the model, the reference-aware composite removes most of the
-    feed-forward's model error at 600 Hz (achieved 0.058 / 0.124 µm against 0.89 / 1.93 µm)."""
+@pytest.mark.parametrize(
+    ("name", "square", "sine"),
+    [("narrow_density", 0.008, 0.004), ("delay_1", 0.012, 0.005)],
+)
+def test_members_meet_the_targets(members, name, square, sine):
+    """On members unlike the model (a narrow density component; the same with a sample of
+    delay) the composite tracks the square to ≤ 0.10 µm and the reference-aware composite
+    the sine to ≤ 0.05, both better than feed-forward alone and feedback alone."""
     rep = members[name]
-    c = rep.row("sine600", "composite_ref")["rms_um"]
-    assert c <= 0.15
-    assert c < 0.1 * rep.row("sine600", "feedforward")["rms_um"]
-    assert c < rep.row("sine600", "feedback")["rms_um"]
-    assert not any(r["fault"] for r in rep.rows)
+    sq = _rms(rep, "square20", "composite")
+    sn = _rms(rep, "sine600", "composite_ref")
+    assert sq <= 2 * square
+    assert sn <= 2 * sine
+    for scenario, c in (("square20", sq), ("sine600", sn)):
+        assert c < _rms(rep, scenario, "feedforward")
+        assert c < _rms(rep, scenario, "feedback")
+    for r in rep.rows:
+        assert not r["fault"]
+        assert rep.bench["u_min_V"] <= r["u_min_V"] <= r["u_max_V"] <= rep.bench["u_max_V"]
