@@ -18,7 +18,7 @@ import scipy.linalg
 import scipy.signal
 
 from pms._checks import check_fs, check_hz
-from pms._core import SosFilter
+from pms._core import MAX_SECTIONS, SosFilter
 from pms.errors import DesignInfeasible
 from pms.lti.discretize import discrete_zpk
 from pms.lti.sos import group_delay_samples, sos_frequency_response, zpk_to_sos
@@ -204,8 +204,8 @@ def _harmonic_grid(reference_hz: float, harmonics: int, fs: float) -> np.ndarray
 #: Longest half-length of the numerator extension of :func:`exact_at_reference`.
 CORRECTION_HALF_TAPS = 8
 
-#: What the Rust filters can hold (``pms_core`` MAX_ORDER = 2 · MAX_SECTIONS).
-MAX_FILTER_ORDER = 32
+#: What the Rust SOS filters can hold: 2 · ``pms._core.MAX_SECTIONS``.
+MAX_FILTER_ORDER = 2 * MAX_SECTIONS
 
 
 def _zpk_order(zpk: tuple) -> int:
@@ -251,7 +251,7 @@ def exact_at_reference(
     if half_taps is not None:
         return _exact(d, f, int(half_taps), nF, harmonics)
     # Among the lengths M and the number of Bessel zeros at -1 kept fixed that fit the Rust
-    # filters (≤ 16 sections; slow real poles take one each), the one whose feed-forward Ĝ⁻¹F
+    # filters (≤ MAX_SECTIONS sections; slow real poles take one each), the one whose feed-forward Ĝ⁻¹F
     # has the lowest peak gain (u per µm of reference content off the harmonics), F's own peak
     # ≤ MAX_EXACT_PEAK when one does.
     grid = np.linspace(0.0, 0.5 * d.fs, 1001)

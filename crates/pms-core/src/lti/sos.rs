@@ -23,8 +23,10 @@
 use super::{Float, Lookahead, LtiError, POLE_TOLERANCE};
 use crate::Process;
 
-/// Most sections a cascade may have (order 32, the same as [`super::MAX_ORDER`]).
-pub const MAX_SECTIONS: usize = 16;
+/// Most sections a cascade may have (order 48). A sampled-plant inverse Ĝ⁻¹F of a stage with
+/// six creep pairs, two extra modes and a fractional delay takes 18 (each slow real pole its
+/// own section), beside an F of order 9; 16 could not hold it.
+pub const MAX_SECTIONS: usize = 24;
 
 /// One normalised section: y = (b0 + b1 z⁻¹ + b2 z⁻²) / (1 + a1 z⁻¹ + a2 z⁻²) x.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
