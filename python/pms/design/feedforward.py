@@ -204,8 +204,11 @@ def _harmonic_grid(reference_hz: float, harmonics: int, fs: float) -> np.ndarray
 #: Longest half-length of the numerator extension of :func:`exact_at_reference`.
 CORRECTION_HALF_TAPS = 8
 
-#: What the Rust SOS filters can hold: 2 · ``pms._core.MAX_SECTIONS``.
-MAX_FILTER_ORDER = 2 * MAX_SECTIONS
+#: The order up to which :func:`exact_at_reference` lengthens F (its search room), below what
+#: the Rust SOS filters can hold (2 · ``pms._core.MAX_SECTIONS`` = 48): longer corrections
+#: need more preview and lengthen the start-up transient (the 600 Hz sine's u then dips to
+#: −15.8 V after 1.5 ms instead of staying 5 V inside the range).
+MAX_FILTER_ORDER = min(32, 2 * MAX_SECTIONS)
 
 
 def _zpk_order(zpk: tuple) -> int:
