@@ -307,17 +307,21 @@ def test_closed_loop_runs_on_benches(design600, members, which):
 
 
 def test_closed_loop_sees_the_disturbance(design600, members):
-    """The disturbance enters the loop: the feedback acts on it (u differs), and y carries it."""
-    b = members["two_modes_disturbed"]
+    """The disturbance enters the loop: the feedback acts on it (u differs), and y carries it.
+    On paper_like (where this paper-model design is stable; on two_modes_disturbed itself it
+    saturates, see above) with two_modes_disturbed's disturbance."""
+    b = dataclasses.replace(
+        members["paper_like"], disturbance=members["two_modes_disturbed"].disturbance
+    )
     quiet = dataclasses.replace(b, disturbance=None)
     r = _sine600(2000)
     loud = pms.simulate_closed_loop(b, design600, r, FS, noise=False)
     calm = pms.simulate_closed_loop(quiet, design600, r, FS, noise=False)
     assert not np.array_equal(loud.u, calm.u)
-    # the step at 60 ms is rejected, not ignored: 0.5 µm becomes much less after 30 ms
+    # the step at 60 ms is rejected, not ignored: 0.5 µm becomes 0.02 after 30 ms
     k = int(0.09 * FS)
     shift = np.mean((loud.y - calm.y)[k:])
-    assert abs(shift) < 0.25
+    assert abs(shift) < 0.03, shift  # achieved 0.019 µm of the 0.5 µm step
     # and a PMSModel (no hook) runs exactly as before
     plain = pms.simulate_closed_loop(quiet.stage, design600, r, FS, noise=False)
     assert np.array_equal(plain.y, calm.y)

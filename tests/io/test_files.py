@@ -381,7 +381,12 @@ _DELETE = object()
         (sos, ["sos", 0], [1.0, 2.0], r"object\.sos: rows of unequal length"),
         (sos, ["sos"], [[1.0, 2.0]], r"object\.sos: must have shape \(n_sections, 6\)"),
         (sos, ["sos"], [], r"object\.sos: must have shape \(n_sections, 6\), got \[0, 0\]"),
-        (sos, ["sos"], [[1.0, 0, 0, 1.0, 0, 0]] * 17, r"object\.sos: too many sections"),
+        (
+            sos,
+            ["sos"],
+            [[1.0, 0, 0, 1.0, 0, 0]] * (pms._core.MAX_SECTIONS + 1),
+            r"object\.sos: too many sections",
+        ),
         (ss, ["A", 0, 0], 3.0, r"object\.A: unstable"),
         (ss, ["B"], [1.0], r"object\.B: must have shape \(2,\)"),
         (ss, ["D"], None, r"object\.D: must be a number"),
