@@ -287,6 +287,11 @@ def fit_fast(
         ub = np.full(v0.size, np.inf)
         lb[-1], ub[-1] = -0.5, 20.0
         v0[-1] = np.clip(v0[-1], -0.49, 19.9)
+        # the base parameters are logs: within e^±8 of the start (a factor 3000 either way,
+        # far beyond any stage), so that a trial step cannot underflow τ to 0 (noise seed 0
+        # of held-out seed 100 divided by zero there)
+        nb = len(_BASE)
+        lb[:nb], ub[:nb] = v0[:nb] - 8.0, v0[:nb] + 8.0
         # an extra mode is lightly damped (ζ in [1e-3, 0.2]) and inside the band of the lines
         # (200 Hz … the top line): outside it a "mode" is only a lag fitted to the misfit
         w_top = 2 * np.pi * min(0.45 * fs, float(f.max()))
