@@ -23,7 +23,7 @@ from pms.errors import DesignInfeasible
 
 from .slicot import SlycotError, sb10ad
 
-__all__ = ["HinfResult", "as_statespace", "hinf", "lft_lower"]
+__all__ = ["HinfResult", "as_statespace", "controller_statespace", "hinf", "lft_lower"]
 
 # SB10AD info codes → what they mean for the user's plant
 _STRUCTURAL = {
@@ -225,14 +225,20 @@ def _bracket(P, nmeas, ncon, D11, gamma_max):
     return lo, hi
 
 
-def lft_lower(P, K, nmeas: int, ncon: int) -> control.StateSpace:
-    """F_l(P, K): close the last nmeas outputs / ncon inputs of P with u = K y."""
-    P = as_statespace(P)
+def controller_statespace(K, nmeas: int, ncon: int) -> control.StateSpace:
+    """K as a StateSpace with nmeas inputs and ncon outputs (ValueError naming the shapes)."""
     K = as_statespace(K, "K")
     if K.ninputs != nmeas or K.noutputs != ncon:
         raise ValueError(
             f"K must have {nmeas} inputs and {ncon} outputs, has {K.ninputs} and {K.noutputs}"
         )
+    return K
+
+
+def lft_lower(P, K, nmeas: int, ncon: int) -> control.StateSpace:
+    """F_l(P, K): close the last nmeas outputs / ncon inputs of P with u = K y."""
+    P = as_statespace(P)
+    K = controller_statespace(K, nmeas, ncon)
     nw, nz = P.ninputs - ncon, P.noutputs - nmeas
     A, B, C, D = (np.asarray(x, float) for x in (P.A, P.B, P.C, P.D))
     B1, B2 = B[:, :nw], B[:, nw:]

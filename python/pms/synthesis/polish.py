@@ -25,7 +25,7 @@ from scipy.optimize import minimize
 from scipy.special import logsumexp
 
 from .dk import check_omega, freqresp
-from .hinf import as_statespace, lft_lower
+from .hinf import as_statespace, controller_statespace, lft_lower
 from .mu import _index_maps, check_blocks, mu_upper_bound
 
 __all__ = ["polish_controller", "polish_statespace"]
@@ -513,11 +513,7 @@ def polish_statespace(
     """
     P = as_statespace(P)
     w = check_omega(omega)
-    K = as_statespace(K, "K")
-    if K.ninputs != nmeas or K.noutputs != ncon:
-        raise ValueError(
-            f"K must have {nmeas} inputs and {ncon} outputs, has {K.ninputs} and {K.noutputs}"
-        )
+    K = controller_statespace(K, nmeas, ncon)
     nz, nw = P.noutputs - nmeas, P.ninputs - ncon
     blocks = check_blocks(blocks, nz, nw)
     if not isinstance(rounds, (int, np.integer)) or rounds < 1:
