@@ -458,6 +458,9 @@ def design_feedback(
             P, K, blocks, reference_hz, G_full, gains, model, hg.k_h, fs, sampled_gains, rs_mu
         )
         mu = closed_loop_mu(Ps, K, sblocks, omega_check, check_stability=False)[0]
+    K, mirrored = _mirror_slow_unstable_poles(K, float(np.min(omega_check)))
+    if mirrored:
+        mu = closed_loop_mu(Ps, K, sblocks, omega_check, check_stability=False)[0]
     mu_full = float(
         closed_loop_mu(Ps, K_full, sblocks, omega_check, check_stability=False)[0].max()
     )
@@ -560,6 +563,32 @@ def design_feedback(
         err.design = design  # the unproven design, for inspection
         raise err
     return design
+
+
+def _mirror_slow_unstable_poles(K, w_floor: float):
+    """K with each real right-half-plane pole slower than w_floor/10 mirrored to −p.
+
+    The integral action's pole (placed at −1e-4 rad/s for SB10AD) can come out of a
+    reduction or polish at +1e-4 … +1e-3 rad/s: below every grid frequency the design saw, so
+    the loop cannot tell, but the Rust filters rightly refuse an unstable K. A rank-one update
+    A − 2p·v wᵀ (v, w the right and left eigenvectors, wᵀv = 1) moves exactly that eigenvalue
+    to −p and leaves the others; the proof is then done on the corrected K. Returns (K, the
+    poles mirrored)."""
+    A = np.asarray(K.A, float)
+    if A.size == 0:
+        return K, []
+    lam, V = np.linalg.eig(A)
+    W = np.linalg.inv(V)  # rows: left eigenvectors with W V = I
+    moved = []
+    for i, p in enumerate(lam):
+        if abs(p.imag) < 1e-12 * max(1.0, abs(p)) and 0 < p.real < 0.1 * w_floor:
+            v = V[:, i].real
+            w = W[i, :].real
+            A = A - 2.0 * p.real * np.outer(v, w)
+            moved.append(float(p.real))
+    if not moved:
+        return K, []
+    return control.ss(A, K.B, K.C, K.D), moved
 
 
 def _structure_polish(P, K, blocks, reference_hz, G_full, gains, model, k_h, fs, sgains, rs_mu):
