@@ -30,3 +30,24 @@ def test_slow_unstable_pole_is_mirrored_and_nothing_else_moves():
     # a stable K comes back unchanged
     K3, moved3 = _mirror_slow_unstable_poles(K2, 2 * np.pi * 1e-3)
     assert moved3 == [] and K3 is K2
+
+
+def test_to_discrete_takes_poles_near_one_from_the_eigenvalues():
+    """A 7-state K from pms reproduce --model-error (identified paper bench, ref 20 Hz): its
+    Tustin poles at 20 kHz reach 0.99999995 and 0.99669, and scipy's ss2zpk (polynomial
+    roots) put one at 1.0000015, which the Rust filter refused as unstable. to_discrete now
+    builds it, with poles equal to A_d's eigenvalues to 1e-9."""
+    from pathlib import Path
+
+    import pms
+    from pms.synthesis.discrete import to_discrete
+
+    K = pms.load(Path(__file__).parent / "data" / "k_poles_near_one.json")
+    f = to_discrete(K, 20000.0, method="tustin", prewarp_hz=20.0)
+    sos = np.asarray(f.sos)
+    poles = np.concatenate([np.roots(r[3:]) for r in sos])
+    poles = poles[np.abs(poles) > 1e-12]
+    Kd = control.sample_system(K, 1 / 20000.0, method="tustin", prewarp_frequency=2 * np.pi * 20)
+    eig = np.linalg.eigvals(Kd.A)
+    assert np.max(np.abs(poles)) < 1
+    np.testing.assert_allclose(np.sort(np.abs(poles)), np.sort(np.abs(eig)), atol=1e-9)

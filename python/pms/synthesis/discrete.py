@@ -64,6 +64,13 @@ def to_discrete(
         )
     z, p, k = signal.ss2zpk(np.asarray(Kd.A), np.asarray(Kd.B), np.asarray(Kd.C), np.asarray(Kd.D))
     z = z[np.isfinite(z)]
+    eig = np.linalg.eigvals(np.asarray(Kd.A, float))
+    if len(p) == len(eig) and np.max(np.abs(p), initial=0) > 1 >= np.max(np.abs(eig), initial=0):
+        # ss2zpk's poles are the roots of a polynomial: near z = 1 they lose digits (a 7-state
+        # K with poles at 0.99999995 and 0.99669 came out with one at 1.0000015). When that
+        # pushes one across the unit circle, take them from A's eigenvalues (unchanged
+        # otherwise, so every working design keeps its coefficients bit for bit).
+        p = eig
     if len(p) == 0:
         sos = np.array([[float(k), 0.0, 0.0, 1.0, 0.0, 0.0]])
     else:
