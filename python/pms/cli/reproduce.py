@@ -54,12 +54,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="scale every run's length (default: 1; e.g. 0.5 for a quick look)",
     )
     p.add_argument(
-        "--model-error",
-        action="store_true",
-        help="design every H∞ feedback against the identification's own error bound W_m "
-        "(a multiplicative uncertainty block beside the hysteresis sector)",
-    )
-    p.add_argument(
         "--no-learning",
         action="store_true",
         help="skip the learning-control rows (20 ILC trials per scenario and a raster)",
@@ -97,7 +91,6 @@ def run(args: argparse.Namespace) -> int:
             duration_scale=args.duration_scale,
             progress=progress,
             jobs=args.jobs,
-            model_error=args.model_error,
             learning=not args.no_learning,
         )
     except ValueError as exc:  # pms.errors derive from ValueError (identification included)

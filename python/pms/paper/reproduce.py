@@ -175,7 +175,9 @@ def reproduce(
         composite and on a 100 Hz raster, validated in a fresh trial.
     model_error: design every H∞ feedback against the identification's own error bound W_m
         as a multiplicative uncertainty block (besides the hysteresis sector); the report
-        then says whether robust performance is proven with it.
+        then says whether robust performance is proven with it. Not yet reliable (so not on
+        the command line): on the paper bench the 600 Hz design's discretised K has a pole
+        outside the unit circle and the Rust filter refuses it (a ValueError).
     identify: True or None (default) — design on ``identify_model`` of the bench; False —
         design on the nominal paper model.
     method: the feedback synthesis ("dk" = D-K iteration, the paper; "mixsyn" = one H∞
