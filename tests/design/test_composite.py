@@ -310,3 +310,25 @@ def test_discrete_loop_radius_matches_python_control(model):
         assert ctrl.discrete_loop_radius(k) == pytest.approx(ref, abs=1e-9)
     assert ctrl.summary()["discrete_stable_over_sector"]
     assert ctrl.discrete_loop_radius(20 * k_hi) > 1  # the check can fail: high gain destabilises
+
+
+def test_unstable_feedback_controller_is_refused_by_name(model, paper_feedback):
+    """A K with a right-half-plane pole (what a reduction can leave: +0.0171 rad/s on the
+    identified paper bench's 600 Hz design with W_m) is refused with DesignInfeasible naming
+    the pole, before the filters are built."""
+    import dataclasses
+
+    import control
+    from pms.errors import DesignInfeasible
+
+    K = paper_feedback.K
+    A, B, C, D = (np.asarray(x, float) for x in (K.A, K.B, K.C, K.D))
+    n = A.shape[0]
+    A2 = np.zeros((n + 1, n + 1))
+    A2[:n, :n] = A
+    A2[n, n] = 0.0171
+    B2 = np.vstack([B, [[1.0]]])
+    C2 = np.hstack([C, [[1e-3]]])
+    bad = dataclasses.replace(paper_feedback, K=control.ss(A2, B2, C2, D))
+    with pytest.raises(DesignInfeasible, match=r"right half-plane at 0\.0171 rad/s"):
+        design_composite(model, FS, feedback_design=bad, prefilter_hz=250.0)

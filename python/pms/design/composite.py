@@ -27,11 +27,12 @@ from pms import _core, synthesis
 from pms._checks import check_fs
 from pms.design.feedforward import FeedforwardDesign, check_prefilter_gain, design_feedforward
 from pms.design.pid import PidNotch, design_pid_notch
-from pms.errors import InvalidArgument
+from pms.errors import DesignInfeasible, InvalidArgument
 from pms.hysteresis import nominal_slope, travel
 from pms.lti.analysis import filter_statespace, freqresp_hz
 from pms.lti.sos import group_delay_samples, sos_frequency_response
 from pms.synthesis import FeedbackDesign
+from pms.synthesis.hinf import as_statespace
 
 __all__ = ["CompositeDesign", "design_composite"]
 
@@ -274,6 +275,17 @@ def design_composite(
     if K is not None:
         # In the inner variant the feedback output is a µm target for Γ̂⁻¹ (see module doc).
         K_used = K * k_h if variant == "inner" else K
+        unstable = _rhp_poles(K_used)
+        if unstable.size:
+            raise DesignInfeasible(
+                "the feedback controller K has pole(s) in the right half-plane at "
+                + ", ".join(
+                    f"{q.real:.6g}" if q.imag == 0 else f"{q.real:.6g}{q.imag:+.6g}j"
+                    for q in unstable
+                )
+                + " rad/s: pms's filters run stable controllers only (a loop that needs an "
+                "unstable K fails as soon as it saturates)"
+            )
         prewarp = reference_hz if reference_hz is not None else _crossover_hz(model, K, k_h)
         fb_filter = synthesis.to_discrete(K_used, fs, method="tustin", prewarp_hz=prewarp)
 
@@ -343,6 +355,13 @@ def _default_name(feedforward: bool, feedback: str | None, variant: str, ref: fl
         return "pid_notch" if feedback == "pid_notch" else "feedback"
     base = "composite_inner" if variant == "inner" else "composite"
     return f"{base}_ref" if ref is not None else base
+
+
+def _rhp_poles(K: Any) -> np.ndarray:
+    """The poles of a continuous K with a positive real part (empty for a stable K; an
+    integrator's pole at 0, rounded to ±1e-17, is not one)."""
+    p = np.asarray(as_statespace(K, "K").poles(), complex)
+    return p[p.real > 1e-9]
 
 
 def _crossover_hz(model: Any, K: Any, k_h: float) -> float:

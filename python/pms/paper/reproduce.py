@@ -176,8 +176,9 @@ def reproduce(
     model_error: design every H∞ feedback against the identification's own error bound W_m
         as a multiplicative uncertainty block (besides the hysteresis sector); the report
         then says whether robust performance is proven with it. Not yet reliable (so not on
-        the command line): on the paper bench the 600 Hz design's discretised K has a pole
-        outside the unit circle and the Rust filter refuses it (a ValueError).
+        the command line): on the paper bench the 600 Hz design (order 8) comes out with a
+        pole of K at +0.0171 rad/s and µ 3.07, which ``design_composite`` refuses
+        (DesignInfeasible naming the pole).
     identify: True or None (default) — design on ``identify_model`` of the bench; False —
         design on the nominal paper model.
     method: the feedback synthesis ("dk" = D-K iteration, the paper; "mixsyn" = one H∞
