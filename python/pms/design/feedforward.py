@@ -401,9 +401,7 @@ def design_feedforward(
                 f"no pre-filter corner below fs/4 gives an F exact at {reference_hz} Hz and "
                 f"{harmonics} harmonics with a gain ≤ {MAX_EXACT_PEAK} elsewhere"
             )
-        d = feedforward_design(
-            model.G(), fs, prefilter_hz=corner, delay=getattr(model, "delay", 0.0)
-        )
+        d = _model_feedforward(model, fs, corner)
         e = exact_at_reference(d, float(reference_hz), harmonics=harmonics)
     return e
 
@@ -412,19 +410,22 @@ def design_feedforward(
 MAX_EXACT_PEAK = 1.5
 
 
+def _model_feedforward(model, fs: float, corner: float) -> FeedforwardDesign:
+    """:func:`feedforward_design` of a model's G with its delay, F's corner at ``corner``."""
+    return feedforward_design(
+        model.G(), fs, prefilter_hz=corner, delay=getattr(model, "delay", 0.0)
+    )
+
+
 def _design_feedforward(model, fs, prefilter_hz, reference_hz) -> FeedforwardDesign:
     if prefilter_hz is not None:
-        d = feedforward_design(
-            model.G(), fs, prefilter_hz=float(prefilter_hz), delay=getattr(model, "delay", 0.0)
-        )
+        d = _model_feedforward(model, fs, float(prefilter_hz))
         if reference_hz is not None:
             check_prefilter_gain(d.prefilter_sos, fs, reference_hz, d.prefilter_hz)
         return d
     corner = choose_prefilter_hz(reference_hz)
     while True:
-        d = feedforward_design(
-            model.G(), fs, prefilter_hz=corner, delay=getattr(model, "delay", 0.0)
-        )
+        d = _model_feedforward(model, fs, corner)
         if reference_hz is None:
             return d
         g = float(np.abs(sos_frequency_response(d.prefilter_sos, np.array([reference_hz]), fs))[0])
