@@ -17,7 +17,7 @@ bench's own plant steps in Rust (:mod:`pms.simulate`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -27,6 +27,7 @@ from pms import _core, synthesis
 from pms._checks import check_fs
 from pms.design.feedforward import FeedforwardDesign, check_prefilter_gain, design_feedforward
 from pms.design.pid import PidNotch, design_pid_notch
+from pms.design.tones import ToneRejection, tone_rejection
 from pms.errors import DesignInfeasible, InvalidArgument
 from pms.hysteresis import nominal_slope, travel
 from pms.lti.analysis import filter_statespace, freqresp_hz
@@ -187,6 +188,8 @@ def design_composite(
     name: str | None = None,
     harmonics: int = 3,
     smooth_reference: bool = True,
+    reject_tones_hz: Sequence[float] | None = None,
+    tone_bandwidth_hz: float | Sequence[float] | None = None,
 ) -> CompositeDesign:
     """Design the composite controller of ``model`` (a ``PMSModel``) at ``fs`` Hz.
 
@@ -214,6 +217,11 @@ def design_composite(
         grows by the FIR's half-length). ``smooth_reference=False`` (a square: r is not smooth)
         keeps F a smoothing pre-filter (as does ``reference_hz=None``).
 
+    reject_tones_hz: output tones (Hz) to reject, e.g. the floor vibration that
+        ``pms.identify`` found (``[f for f, _, _ in ident.disturbance.tones]``): a resonant
+        term per tone in parallel with K (:mod:`pms.design.tones`), convergence bandwidth
+        ``tone_bandwidth_hz`` (default f/6, ≤ 25 Hz). Needs a feedback.
+
     Every feedback, H∞ or PID, is discretised the same way: prewarped Tustin
     (``pms.synthesis.to_discrete``) at the reference frequency, or at the loop crossover.
     """
@@ -232,6 +240,13 @@ def design_composite(
         raise InvalidArgument(f"reference_hz must lie in (0, fs/2), got {reference_hz}")
     if prefilter_hz is not None and not (0 < prefilter_hz < fs / 2):
         raise InvalidArgument(f"prefilter_hz must lie in (0, fs/2), got {prefilter_hz}")
+    tones = (
+        () if reject_tones_hz is None else tuple(np.atleast_1d(np.asarray(reject_tones_hz, float)))
+    )
+    if tones and feedback is None:
+        raise InvalidArgument(
+            "reject_tones_hz needs a feedback path (feedback='hinf' or 'pid_notch')"
+        )
     if feedforward_design is not None and not isinstance(feedforward_design, FeedforwardDesign):
         raise InvalidArgument(
             "feedforward_design must be a design_feedforward() result, got "
@@ -272,7 +287,20 @@ def design_composite(
         K = pid.tf()
 
     fb_filter = None
+    rejection: ToneRejection | None = None
     if K is not None:
+        prewarp = reference_hz if reference_hz is not None else _crossover_hz(model, K, k_h)
+        if tones:
+            rejection = tone_rejection(
+                k_h * model.G(),
+                K,
+                tones,
+                fs=fs,
+                prewarp_hz=prewarp,
+                delay_s=float(getattr(model, "delay", 0.0)),
+                bandwidth_hz=tone_bandwidth_hz,
+            )
+            K = rejection.K
         # In the inner variant the feedback output is a µm target for Γ̂⁻¹ (see module doc).
         K_used = K * k_h if variant == "inner" else K
         unstable = _rhp_poles(K_used)
@@ -286,8 +314,12 @@ def design_composite(
                 + " rad/s: pms's filters run stable controllers only (a loop that needs an "
                 "unstable K fails as soon as it saturates)"
             )
-        prewarp = reference_hz if reference_hz is not None else _crossover_hz(model, K, k_h)
-        fb_filter = synthesis.to_discrete(K_used, fs, method="tustin", prewarp_hz=prewarp)
+        # The resonant terms put poles at |z| = 1 − 4e-5, where the polynomial roots of an SOS
+        # conversion lose them (one came out at |z| = 1 + 4e-4): keep that K in state space.
+        form = "ss" if rejection is not None else "sos"
+        fb_filter = synthesis.to_discrete(
+            K_used, fs, method="tustin", prewarp_hz=prewarp, form=form
+        )
 
     hyst_inv = model.hysteresis.inverse() if feedforward else None
     inv = inverse if feedforward else None
@@ -322,7 +354,9 @@ def design_composite(
         info.update(fb_design.summary())
     if pid is not None:
         info.update(pid.summary())
-    return CompositeDesign(
+    if rejection is not None:
+        info.update(rejection.summary())
+    design = CompositeDesign(
         name=name,
         fs=fs,
         variant=variant,
@@ -346,6 +380,17 @@ def design_composite(
         info=info,
         feedforward_design=ff,
     )
+    if rejection is not None:
+        # the resonant terms were designed at k_h: the sampled loop must hold over the sector
+        k_lo, k_hi = design.sector()
+        radius = max(design.discrete_loop_radius(k) for k in np.linspace(k_lo, k_hi, 7))
+        if radius >= 1.0:
+            raise DesignInfeasible(
+                f"with the resonant terms at {', '.join(f'{f:g}' for f in rejection.tones_hz)} "
+                f"Hz the sampled loop is unstable inside the hysteresis sector (pole radius "
+                f"{radius:.6f}): give a smaller tone_bandwidth_hz"
+            )
+    return design
 
 
 def _default_name(feedforward: bool, feedback: str | None, variant: str, ref: float | None) -> str:

@@ -25,6 +25,7 @@ from pms._checks import check_fs
 from pms.design.composite import CompositeDesign, design_composite
 from pms.design.feedforward import FeedforwardDesign, design_feedforward
 from pms.design.pid import design_pid_notch
+from pms.errors import DesignInfeasible
 from pms.paper.eq27 import paper_eq27_check
 from pms.paper.figures import write_figures
 from pms.paper.learning import learning_rows
@@ -167,12 +168,17 @@ def reproduce(
     synthesis_options: dict[str, Any] | None = None,
     model_error: bool = False,
     learning: bool = True,
+    reject_tones: bool = True,
 ) -> Report:
     """Run the paper's experiments on ``bench`` (default: ``default_bench()``).
 
     learning: after the tracking rows, iterative learning control (:func:`pms.learn`, 20
         trials, :func:`pms.paper.learning.learning_rows`) on each scenario's reference-aware
         composite and on a 100 Hz raster, validated in a fresh trial.
+    reject_tones: the composite controllers also reject the output tones the
+        identification found (floor vibration: a resonant term per tone in parallel with K,
+        ``design_composite(reject_tones_hz=)``); a controller whose loop cannot take them
+        (``DesignInfeasible``) runs without, and the run says so.
     model_error: design every H∞ feedback against the identification's own error bound W_m
         as a multiplicative uncertainty block (besides the hysteresis sector); the report
         then says whether robust performance is proven with it. Not yet reliable (so not on
@@ -203,6 +209,9 @@ def reproduce(
         # benches/bench_robust.py)
         syn_opts.setdefault("model_error", ident.W_m)
         syn_opts.setdefault("structure_polish", True)
+
+    dist = getattr(ident, "disturbance", None)
+    tones = tuple(f for f, _, _ in dist.tones) if (reject_tones and dist is not None) else ()
 
     # One synthesis per distinct weight set, shared by every controller that uses it.
     feedback_cache: dict[float | None, Any] = {}
@@ -253,7 +262,13 @@ def reproduce(
         r = sc.reference(fs, (n_run + REFERENCE_TAIL) / fs)
         common = {"prefilter_hz": corner, "feedforward_design": feedforward}
         for name in CONTROLLERS:
-            ctrl = _make_controller(name, model, fs, sc, common, hinf, pid)
+            try:
+                ctrl = _make_controller(name, model, fs, sc, common, hinf, pid, tones)
+            except DesignInfeasible as exc:
+                if not tones or name in ("feedforward", "feedback", "pid_notch"):
+                    raise
+                say(f"  note: {name} without tone rejection ({exc})")
+                ctrl = _make_controller(name, model, fs, sc, common, hinf, pid, ())
             say(f"running {sc.name} with {name} ...")
             if ctrl.preview > REFERENCE_TAIL:
                 raise ValueError(f"preview {ctrl.preview} exceeds the reference tail")
@@ -346,8 +361,12 @@ def _make_controller(
     common: dict[str, Any],
     hinf: Callable[[float | None], Any],
     pid: Any,
+    tones: tuple[float, ...] = (),
 ) -> CompositeDesign:
-    """The controller ``name`` of the comparison, from the shared designs."""
+    """The controller ``name`` of the comparison, from the shared designs; the composites
+    reject ``tones`` (Hz). The feedback-only rows do not: their loop carries the whole
+    excursion through Γ, whose slope swings with it, and resonant terms there made the
+    square worse (two_modes_disturbed: 4.38 → 5.45 µm)."""
     if name == "feedforward":
         ctrl = design_composite(model, fs, feedback=None, **common)
     elif name == "feedback":
@@ -356,7 +375,23 @@ def _make_controller(
         ctrl = design_composite(
             model, fs, feedforward=False, feedback="pid_notch", feedback_design=pid, **common
         )
-    elif name == "composite":
+    else:
+        ctrl = _make_composite(
+            name, model, fs, sc, {**common, "reject_tones_hz": tones or None}, hinf
+        )
+    ctrl.name = name
+    return ctrl
+
+
+def _make_composite(
+    name: str,
+    model: Any,
+    fs: float,
+    sc: Scenario,
+    common: dict[str, Any],
+    hinf: Callable[[float | None], Any],
+) -> CompositeDesign:
+    if name == "composite":
         ctrl = design_composite(model, fs, feedback_design=hinf(None), **common)
     elif name == "composite_inner":
         ctrl = design_composite(model, fs, variant="inner", feedback_design=hinf(None), **common)
@@ -379,7 +414,6 @@ def _make_controller(
         )
     else:
         raise ValueError(f"unknown controller {name!r}")
-    ctrl.name = name
     return ctrl
 
 
