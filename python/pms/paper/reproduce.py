@@ -175,10 +175,10 @@ def reproduce(
     learning: after the tracking rows, iterative learning control (:func:`pms.learn`, 20
         trials, :func:`pms.paper.learning.learning_rows`) on each scenario's reference-aware
         composite and on a 100 Hz raster, validated in a fresh trial.
-    reject_tones: the composite controllers also reject the output tones the
-        identification found (floor vibration: a resonant term per tone in parallel with K,
-        ``design_composite(reject_tones_hz=)``); a controller whose loop cannot take them
-        (``DesignInfeasible``) runs without, and the run says so.
+    reject_tones: the inner composites (feedback inside Γ̂⁻¹) also reject the output tones
+        the identification found (floor vibration: a resonant term per tone in parallel with
+        K, ``design_composite(reject_tones_hz=)``; why not the outer loop: ``_make_controller``);
+        a loop that cannot take them (``DesignInfeasible``) runs without, and the run says so.
     model_error: design every H∞ feedback against the identification's own error bound W_m
         as a multiplicative uncertainty block (besides the hysteresis sector); the report
         then says whether robust performance is proven with it. Not yet reliable (so not on
@@ -265,7 +265,7 @@ def reproduce(
             try:
                 ctrl = _make_controller(name, model, fs, sc, common, hinf, pid, tones)
             except DesignInfeasible as exc:
-                if not tones or name in ("feedforward", "feedback", "pid_notch"):
+                if not tones or not name.startswith("composite_inner"):
                     raise
                 say(f"  note: {name} without tone rejection ({exc})")
                 ctrl = _make_controller(name, model, fs, sc, common, hinf, pid, ())
@@ -363,10 +363,15 @@ def _make_controller(
     pid: Any,
     tones: tuple[float, ...] = (),
 ) -> CompositeDesign:
-    """The controller ``name`` of the comparison, from the shared designs; the composites
-    reject ``tones`` (Hz). The feedback-only rows do not: their loop carries the whole
-    excursion through Γ, whose slope swings with it, and resonant terms there made the
-    square worse (two_modes_disturbed: 4.38 → 5.45 µm)."""
+    """The controller ``name`` of the comparison, from the shared designs; the inner
+    composites reject ``tones`` (Hz).
+
+    Only the inner ones: a resonant term's cancelling voltage must reach y through Γ. Inside
+    Γ̂⁻¹ it is linearised; added after it (the paper's outer loop, and the feedback-only rows)
+    it meets Γ's local slope, which the scan itself modulates (low after each reversal), so
+    the tone comes back as sidebands at f ± 2 f_scan. Measured (mixsyn designs, µm): the
+    inner square 0.059 → 0.017 (held-out seed 101), 0.090 → 0.033 (two_modes_disturbed); the
+    outer square 0.155 → 0.310 (seed 101), feedback alone 4.38 → 5.45 (two_modes_disturbed)."""
     if name == "feedforward":
         ctrl = design_composite(model, fs, feedback=None, **common)
     elif name == "feedback":
@@ -376,9 +381,9 @@ def _make_controller(
             model, fs, feedforward=False, feedback="pid_notch", feedback_design=pid, **common
         )
     else:
-        ctrl = _make_composite(
-            name, model, fs, sc, {**common, "reject_tones_hz": tones or None}, hinf
-        )
+        inner = name.startswith("composite_inner")
+        kw = {**common, "reject_tones_hz": (tones or None) if inner else None}
+        ctrl = _make_composite(name, model, fs, sc, kw, hinf)
     ctrl.name = name
     return ctrl
 
