@@ -7,6 +7,39 @@
 //! `dlsim` convention (`y[k]` is produced from `x[k]` and the state before it, then the state
 //! advances) and implement [`Lookahead`] so that a closed loop or an anti-windup scheme can look
 //! at the output before committing to a state update.
+/// `Lookahead` for a stepper that keeps `coeffs` (with `output(&state, u)` and the
+/// feedthrough `d`) apart from a `Copy` `state`, and has inherent `advance` and `reset`.
+macro_rules! impl_lookahead {
+    ($ty:ty, $state:ty) => {
+        impl $crate::lti::Lookahead for $ty {
+            type State = $state;
+            #[inline]
+            fn peek(&self, u: f64) -> f64 {
+                self.coeffs.output(&self.state, u)
+            }
+            #[inline]
+            fn advance(&mut self, u: f64) {
+                <$ty>::advance(self, u)
+            }
+            fn feedthrough(&self) -> f64 {
+                self.coeffs.d
+            }
+            #[inline]
+            fn save(&self) -> $state {
+                self.state
+            }
+            #[inline]
+            fn restore(&mut self, s: &$state) {
+                self.state = *s;
+            }
+            fn reset(&mut self) {
+                <$ty>::reset(self)
+            }
+        }
+    };
+}
+pub(crate) use impl_lookahead;
+
 pub mod float;
 pub mod modal;
 pub mod sos;

@@ -34,7 +34,7 @@
 //! operations of a dense [`super::StateSpace`] with the block-diagonal
 //! A = diag([[−a₁, 1], [−a₂, 0]]), B = [b₁, b₂], C = [1, 0], so a `Modal` of one or two pairs
 //! equals it bit for bit (states and output; with more pairs the states still do).
-use super::{Biquad, Float, Lookahead, LtiError, POLE_TOLERANCE};
+use super::{Biquad, Float, LtiError, POLE_TOLERANCE};
 use crate::Process;
 
 /// Most real modes, and most complex pairs, of a modal form (order ≤ [`super::MAX_ORDER`]).
@@ -398,28 +398,5 @@ impl<T: Float> Process<T> for Modal<T> {
     }
 }
 
-impl Lookahead for Modal {
-    type State = ModalState;
-    #[inline]
-    fn peek(&self, u: f64) -> f64 {
-        self.coeffs.output(&self.state, u)
-    }
-    #[inline]
-    fn advance(&mut self, u: f64) {
-        Modal::advance(self, u)
-    }
-    fn feedthrough(&self) -> f64 {
-        self.coeffs.d
-    }
-    #[inline]
-    fn save(&self) -> ModalState {
-        self.state
-    }
-    #[inline]
-    fn restore(&mut self, s: &ModalState) {
-        self.state = *s;
-    }
-    fn reset(&mut self) {
-        Modal::reset(self)
-    }
-}
+// peek/advance/save/restore on `coeffs` + a `Copy` state, as every stepper here does
+crate::lti::impl_lookahead!(Modal, ModalState);

@@ -15,7 +15,7 @@
 //!
 //! Generic over the float type ([`Float`]: f64 by default, f32 for firmware): matrices come in as
 //! f64 and are rounded once; the caller checks stability of the rounded A (see [`super::float`]).
-use super::{Float, Lookahead, LtiError};
+use super::{Float, LtiError};
 use crate::Process;
 
 /// Highest order a state-space stepper may have.
@@ -258,31 +258,8 @@ impl<T: Float> Process<T> for StateSpace<T> {
     }
 }
 
-impl Lookahead for StateSpace {
-    type State = StateSpaceState;
-    #[inline]
-    fn peek(&self, u: f64) -> f64 {
-        self.coeffs.output(&self.state, u)
-    }
-    #[inline]
-    fn advance(&mut self, u: f64) {
-        StateSpace::advance(self, u)
-    }
-    fn feedthrough(&self) -> f64 {
-        self.coeffs.d
-    }
-    #[inline]
-    fn save(&self) -> StateSpaceState {
-        self.state
-    }
-    #[inline]
-    fn restore(&mut self, s: &StateSpaceState) {
-        self.state = *s;
-    }
-    fn reset(&mut self) {
-        StateSpace::reset(self)
-    }
-}
+// peek/advance/save/restore on `coeffs` + a `Copy` state, as every stepper here does
+crate::lti::impl_lookahead!(StateSpace, StateSpaceState);
 
 #[cfg(test)]
 mod tests {
