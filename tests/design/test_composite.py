@@ -332,3 +332,18 @@ def test_unstable_feedback_controller_is_refused_by_name(model, paper_feedback):
     bad = dataclasses.replace(paper_feedback, K=control.ss(A2, B2, C2, D))
     with pytest.raises(DesignInfeasible, match=r"right half-plane at 0\.0171 rad/s"):
         design_composite(model, FS, feedback_design=bad, prefilter_hz=250.0)
+
+
+def test_feedback_whose_sampled_loop_fails_inside_the_sector_is_refused(model, paper_feedback):
+    """A stable K whose sampled loop goes unstable inside its own hysteresis sector (here the
+    paper K with 12× its gain: the radius at 20× is > 1, see above) is refused with the gains
+    named, not shipped with a 'not proven' flag."""
+    import dataclasses
+
+    from pms.errors import DesignInfeasible
+
+    hot = dataclasses.replace(paper_feedback, K=paper_feedback.K * 12.0)
+    ctrl_ok = design_composite(model, FS, feedback_design=paper_feedback, prefilter_hz=250.0)
+    assert ctrl_ok.summary()["discrete_stable_over_sector"]
+    with pytest.raises(DesignInfeasible, match=r"unstable at .* × k_h inside the hysteresis"):
+        design_composite(model, FS, feedback_design=hot, prefilter_hz=250.0)

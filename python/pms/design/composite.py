@@ -380,15 +380,25 @@ def design_composite(
         info=info,
         feedforward_design=ff,
     )
-    if rejection is not None:
-        # the resonant terms were designed at k_h: the sampled loop must hold over the sector
+    if fb_filter is not None:
+        # What runs is the sampled loop: it must be stable at every hysteresis gain of the
+        # sector the feedback was designed for (a continuous proof does not cover the Tustin
+        # map, the ZOH and the resonant terms added after the synthesis).
         k_lo, k_hi = design.sector()
-        radius = max(design.discrete_loop_radius(k) for k in np.linspace(k_lo, k_hi, 7))
-        if radius >= 1.0:
+        gains = np.linspace(k_lo, k_hi, 7)
+        radii = np.array([design.discrete_loop_radius(k) for k in gains])
+        if np.max(radii) >= 1.0:
+            bad = gains[radii >= 1.0] / k_h
+            what = (
+                f"with the resonant terms at {', '.join(f'{f:g}' for f in rejection.tones_hz)} Hz "
+                if rejection is not None
+                else ""
+            )
             raise DesignInfeasible(
-                f"with the resonant terms at {', '.join(f'{f:g}' for f in rejection.tones_hz)} "
-                f"Hz the sampled loop is unstable inside the hysteresis sector (pole radius "
-                f"{radius:.6f}): give a smaller tone_bandwidth_hz"
+                f"{what}the sampled loop (ZOH plant, Tustin feedback at {fs:g} Hz) is unstable "
+                f"at {', '.join(f'{g:.2f}' for g in bad)} × k_h inside the hysteresis sector "
+                f"[{k_lo / k_h:.2f}, {k_hi / k_h:.2f}] × k_h (pole radius {np.max(radii):.6f})"
+                + (": give a smaller tone_bandwidth_hz" if rejection is not None else "")
             )
     return design
 
