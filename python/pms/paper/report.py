@@ -467,10 +467,11 @@ def report_markdown(report: Any) -> str:
     ]
     if getattr(report, "learning", None):
         L += [
-            "## Learning control (ILC on the reference-aware composite)",
+            "## Learning control (ILC on the reference-aware inner composite)",
             "",
             (
-                "`pms.learn` on each scenario's `composite_ref` and on a 100 Hz raster "
+                "`pms.learn` on each scenario's `composite_inner_ref` (Γ̂⁻¹ linearises what the "
+                "learned command adds) and on a 100 Hz raster "
                 "(10–70 µm, rounded turnarounds), trials from rest with fresh LVDT noise, the "
                 "learning model the identified one with its W_m; 'validated' is one more trial "
                 "with new noise on the learned command, scored on the true y over the settled half."

@@ -174,7 +174,8 @@ def reproduce(
 
     learning: after the tracking rows, iterative learning control (:func:`pms.learn`, 20
         trials, :func:`pms.paper.learning.learning_rows`) on each scenario's reference-aware
-        composite and on a 100 Hz raster, validated in a fresh trial.
+        inner composite (``composite_inner_ref``) and on a 100 Hz raster, validated in a
+        fresh trial.
     reject_tones: the inner composites (feedback inside Γ̂⁻¹) also reject the output tones
         the identification found (floor vibration: a resonant term per tone in parallel with
         K, ``design_composite(reject_tones_hz=)``; why not the outer loop: ``_make_controller``);
@@ -289,6 +290,11 @@ def reproduce(
                 sens["H∞, paper weights" if name == "composite" else "PID + notch"] = ctrl
             if name == "composite_ref":
                 sens[f"H∞, reference-aware {sc.reference_hz:g} Hz"] = ctrl
+            if name == "composite_inner_ref":
+                # The learning runs on the inner loop: Γ̂⁻¹ linearises what the learned command
+                # and the feedback add (validated, 20 trials, µm: paper bench square 0.0146 →
+                # 0.0040, narrow_density 0.0105 → 0.0038, two_modes_disturbed 0.0375 → 0.020
+                # against the outer composite_ref; every cell equal or better)
                 learn_designs[sc.name] = ctrl
             if name == "feedforward":
                 err = ctrl.prefilter_error(sc.reference_hz, sc.harmonics)
