@@ -7,7 +7,8 @@ Each seed draws a member (``pms.benches.draw``: seeds 100-119 are held out, neve
 identifies it from its own recording and runs the two scenarios with every controller
 (:func:`pms.paper.reproduce.reproduce`, one H∞ solve per weight set by default, as the family
 members of ``pms reproduce`` use). Printed per member and scenario: the scored error (µm, true
-y) of feed-forward alone, the paper's composite, the reference-aware composite, and issue 11's
+y) of feed-forward alone, the paper's composite, the reference-aware composite, the
+reference-aware inner composite (with the identified tones rejected), and issue 11's
 targets (sine600: composite_ref ≤ 0.05 µm RMS(r − y); square20: composite ≤ 0.10 µm
 RMS(F r − y); the composite below feed-forward alone and feedback alone). With
 ``--learning`` the learning rows too (validated RMS on the true y).
@@ -19,7 +20,7 @@ import argparse
 import time
 
 from pms import benches
-from pms.paper.reproduce import reproduce, targets
+from pms.paper.reproduce import TARGETS_UM, reproduce, targets
 
 
 def main() -> None:
@@ -31,10 +32,10 @@ def main() -> None:
     args = ap.parse_args()
     held = set(benches.HELD_OUT_SEEDS)
     print(
-        f"{'member':<9} {'scenario':<9} {'ff':>7} {'comp*':>7} {'comp_ref':>8}  target  "
-        f"comp*<ff,fb ref<ff,fb  s"
+        f"{'member':<9} {'scenario':<9} {'ff':>7} {'comp*':>7} {'comp_ref':>8} {'inner_ref':>9}  "
+        f"target  comp*<ff,fb ref<ff,fb  inner_ref: target <ff,fb  s"
     )
-    n_met = n_all = 0
+    n_met = n_all = n_inner = 0
     for seed in args.seeds:
         bench = benches.draw(seed)
         t0 = time.perf_counter()
@@ -48,12 +49,20 @@ def main() -> None:
             t = targets(rows, sc)
             n_all += 1
             n_met += bool(t.get("target_met"))
+            # the inner variant with the identified tones rejected (README: output disturbances)
+            inner = rows["composite_inner_ref"]["rms_um"]
+            inner_met = inner <= TARGETS_UM[sc]
+            inner_beats = inner < min(rows[c]["rms_um"] for c in ("feedforward", "feedback"))
+            n_inner += inner_met
             print(
                 f"{tag:<9} {sc:<9} {rows['feedforward']['rms_um']:7.3f} "
-                f"{rows['composite']['rms_um']:7.3f} {rows['composite_ref']['rms_um']:8.3f}  "
+                f"{rows['composite']['rms_um']:7.3f} {rows['composite_ref']['rms_um']:8.3f} "
+                f"{inner:9.3f}  "
                 f"{'met' if t.get('target_met') else 'MISSED':<7} "
                 f"{'yes' if t.get('composite_beats_single') else 'NO':<11} "
-                f"{'yes' if t.get('composite_ref_beats_single') else 'NO':<9} {dt:4.0f}",
+                f"{'yes' if t.get('composite_ref_beats_single') else 'NO':<9}  "
+                f"{'met' if inner_met else 'MISSED':<6} {'yes' if inner_beats else 'NO':<7} "
+                f"{dt:4.0f}",
                 flush=True,
             )
         for r in rep.learning:
@@ -63,6 +72,7 @@ def main() -> None:
                 flush=True,
             )
     print(f"targets met on {n_met} of {n_all} member × scenario cells (* = not a held-out seed)")
+    print(f"the same bounds met by composite_inner_ref on {n_inner} of {n_all}")
 
 
 if __name__ == "__main__":
