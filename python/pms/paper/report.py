@@ -179,7 +179,7 @@ def format_family_table(fam: Any) -> str:
     head = f"{'bench':<15} {'scenario':<9} {'scored':<6}" + "".join(
         f" {short[c]:>9}" for c in ctrls
     )
-    head += "  target  comp*<ff,fb  ref<ff,fb"
+    head += "  target  comp*<ff,fb  ref<ff,fb  inner_ref: bound <ff,fb"
     lines = ["summary: RMS of the scored error (µm, true y)", head, "-" * len(head)]
     for r in rows:
         cells = "".join(f" {r[c]:>9.3f}" if c in r else f" {'':>9}" for c in ctrls)
@@ -188,11 +188,14 @@ def format_family_table(fam: Any) -> str:
         lines.append(
             f"{r['bench']:<15} {r['scenario']:<9} {r['scored_against']:<6}{cells}  "
             f"{tgt:<7} {_yn(r.get('composite_beats_single')):<11} "
-            f"{_yn(r.get('composite_ref_beats_single'))}"
+            f"{_yn(r.get('composite_ref_beats_single')):<10} "
+            f"{_met(r.get('inner_ref_target_met')):<6} {_yn(r.get('inner_ref_beats_single'))}"
         )
     lines.append(
         "comp* = the paper's architecture (outer loop, paper weights). target: sine600 "
-        "composite_ref ≤ 0.05 µm RMS(r − y); square20 composite ≤ 0.10 µm RMS(F r − y)."
+        "composite_ref ≤ 0.05 µm RMS(r − y); square20 composite ≤ 0.10 µm RMS(F r − y). "
+        "inner_ref: the same bound for composite_inner_ref (feedback inside Γ̂⁻¹, the "
+        "identified output tones rejected)."
     )
     for name, why in fam.excluded.items():
         lines.append(f"not run: {name} — {why}")
@@ -201,6 +204,10 @@ def format_family_table(fam: Any) -> str:
 
 def _yn(x: Any) -> str:
     return "—" if x is None else ("yes" if x else "NO")
+
+
+def _met(x: Any) -> str:
+    return "—" if x is None else ("met" if x else "MISSED")
 
 
 def report_dict(report: Any) -> dict[str, Any]:
@@ -551,6 +558,8 @@ def family_markdown(fam: Any) -> str:
                 "—" if tm is None else ("met" if tm else "**missed**"),
                 _yn(r.get("composite_beats_single")),
                 _yn(r.get("composite_ref_beats_single")),
+                _met(r.get("inner_ref_target_met")),
+                _yn(r.get("inner_ref_beats_single")),
             ]
         )
     L += _md_table(
@@ -560,6 +569,8 @@ def family_markdown(fam: Any) -> str:
             "target (sine: composite_ref ≤ 0.05; square: composite ≤ 0.10)",
             "composite < ff and fb",
             "composite_ref < ff and fb",
+            "composite_inner_ref within the same bound",
+            "composite_inner_ref < ff and fb",
         ],
         table,
     )

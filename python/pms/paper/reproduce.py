@@ -614,7 +614,7 @@ def targets(rows: dict[str, dict[str, Any]], scenario: str) -> dict[str, Any]:
     """Which of issue 11's targets the rows of one bench and scenario meet.
 
     ``target_met``: sine600 — composite_ref RMS(r − y) ≤ 0.05 µm; square20 — composite RMS(F r − y)
-    ≤ 0.10 µm. ``composite_beats_single``: the paper's composite below feed-forward alone and
+    ≤ 0.10 µm; ``inner_ref_target_met``: composite_inner_ref within the same bound. ``composite_beats_single``: the paper's composite below feed-forward alone and
     feedback alone. ``u_in_range``: no controller's u left the amplifier range (u is clamped by
     construction; this checks the clamp) and no fault.
     """
@@ -630,6 +630,14 @@ def targets(rows: dict[str, dict[str, Any]], scenario: str) -> dict[str, Any]:
     cr = rows.get("composite_ref")
     if cr is not None and singles:
         out["composite_ref_beats_single"] = bool(cr["rms_um"] < min(singles))
+    # the same bounds for the reference-aware inner composite, which rejects the identified
+    # output tones (the variant for a disturbed stage: README, output disturbances)
+    ci = rows.get("composite_inner_ref")
+    if ci is not None:
+        if lim is not None:
+            out["inner_ref_target_met"] = bool(ci["rms_um"] <= lim)
+        if singles:
+            out["inner_ref_beats_single"] = bool(ci["rms_um"] < min(singles))
     out["no_fault"] = not any(r["fault"] for r in rows.values())
     return out
 
