@@ -89,12 +89,12 @@ def identified(name: str, bench, cache: Path | None):
     return out
 
 
-def run_rc(design, bench, model, w_m, seed, periods=40):
+def run_rc(design, bench, model, w_m, seed, periods=40, **kw):
     n_lead = 400  # the 20 ms lead-in
     n = n_lead + round(periods * FS / 600.0) + TAIL
     r = np.clip(sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0), *design.travel)
     rc = design_repetitive(
-        design, 100, harmonic_hz=600.0, model=model, model_error=w_m, rho_max=0.9
+        design, 100, harmonic_hz=600.0, model=model, model_error=w_m, rho_max=0.9, **kw
     )
     res = simulate_repetitive(bench, design, rc, r, seed=seed, learn_from=n_lead)
     per = res.rms_per_period(1 / 600.0, n=n - TAIL)

@@ -410,8 +410,12 @@ class RepetitiveController:
         ahead: int = 0,
         c_max: float = 100.0,
         table: ArrayLike | None = None,
+        guard: float = ...,
     ) -> None:
-        """A controller with an all-zero table (or ``table``), at phase 0; see the class docstring."""
+        """A controller with an all-zero table (or ``table``), at phase 0; see the class docstring.
+        ``guard`` (≥ 1, default inf: off): a period of commands whose error RMS exceeds guard ×
+        the best period's puts that period's table back, halves the relaxation weight and holds
+        the table for one period."""
     def step(self, e: float) -> float:
         """Learn the error of command index k, return the correction of index k + 1 + ahead."""
     def reset(self) -> None:
@@ -447,6 +451,19 @@ class RepetitiveController:
     @property
     def samples(self) -> int:
         """Errors learned since the last reset."""
+    @property
+    def guard(self) -> float:
+        """The guard ratio (inf: off)."""
+    @property
+    def weight(self) -> float:
+        """The relaxation weight a (c ← (1 − a)·c + a·Q(c + gain·e)): 1, halved at each guard
+        trip since the last reset."""
+    @property
+    def trips(self) -> int:
+        """Periods that tripped the guard since the last reset."""
+    @property
+    def best_rms(self) -> float:
+        """RMS of the best scored period's errors since the last reset (µm; inf before one)."""
 
 def closed_loop_repetitive(
     plant: Plant,
@@ -459,4 +476,4 @@ def closed_loop_repetitive(
     limits: tuple[float, float] | None = None,
     learn_from: int = 0,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """`closed_loop` with the repetitive reference modifier: the controller reads r_cmd[k + preview] = clip(r + c, lo, hi)[k + preview]; the repetitive controller (reset, table kept; its `ahead` must equal preview) learns e[k] = target[k] − (y[k] + noise[k]) from sample `learn_from` on (before it, e = 0: the start-up from rest is not learned). Returns (y, u, r_f, c): true output, control, filtered command, applied correction."""
+    """`closed_loop` with the repetitive reference modifier: the controller reads r_cmd[k + preview] = clip(r + c, lo, hi)[k + preview]; the repetitive controller (reset, table kept; its `ahead` must equal preview) learns e[k] = target[k] − (y[k] + noise[k]) from sample `learn_from` on (before it, e = NaN: the start-up from rest is neither learned nor scored by the guard). Returns (y, u, r_f, c): true output, control, filtered command, applied correction."""

@@ -21,6 +21,20 @@ refreshes every entry once per period (``pms_core::repetitive``):
   harmonics ω_k, which must be < 1. ``rc_check`` gives ρ.
 - the LVDT noise: the table integrates e over periods with gain γ < 1 (the default 0.5 averages
   over ~2/γ − 1 periods).
+- **Command cost**: where the feed-forward's gain |FF| = |Ĝ⁻¹F| (what Γ̂⁻¹ is fed per µm of
+  command) exceeds ``max_command_gain`` (30), Q_k is lowered to max_command_gain / |FF_k|: a
+  correction of a few nm at 2-3 kHz would otherwise cost tens of volts through the inverse of
+  the mechanics and drive u into saturation (on held-out seed 100 the loop then fell into a
+  saturation limit cycle: 2.3 µm; with the cap 0.059 µm, periods 31-40).
+- **Guard** (as :func:`pms.learn`'s, ``guard`` = 2): each period of commands is scored by the
+  mean square of its N errors; the table of the best period so far is kept (no allocation: a
+  2N buffer fixed at construction). A period whose error RMS is more than ``guard`` × the best
+  puts the best table back, halves the relaxation weight a of the update c ← (1 − a)·c +
+  a·Q(c + γ·e) (the fixed point does not move, as in :func:`pms.learn`) and plays that table
+  unchanged for one period before learning resumes from its errors (``rc.trips``,
+  ``rc.weight``, ``rc.best_rms``).
+  Where the loop is not what the model says (a saturation limit cycle of the design, a model
+  error beyond W_m) the learning then stops at the best table instead of diverging.
 
 N must be a whole number of samples: at 20 kHz a 600 Hz sine has 33⅓ samples per period, so the
 table covers three periods (N = 100) and Q blocks the 200 / 400 Hz bins in between.
@@ -91,17 +105,27 @@ def design_repetitive(
     max_lead: int = 8,
     c_max: float | None = None,
     table: Any = None,
+    guard: float = 2.0,
+    max_command_gain: float | None = 30.0,
     **filter_options: Any,
 ) -> Any:
     """A ``RepetitiveController`` for ``design`` and a reference of ``period`` samples (see the
     module doc). ``model`` / ``model_error``: the identified model and its W_m, as for
-    :func:`pms.learn`. c_max defaults to the travel's span. Raises InvalidArgument when no lead
-    gives ρ < 1."""
+    :func:`pms.learn`. c_max defaults to the travel's span; ``guard`` (≥ 1, ``inf`` off; 2: a
+    period's score is noisier than a trial's and the start-up transient is not monotone, 1.3
+    tripped on it and slowed the paper bench from 0.0056 to 0.0090 µm) and
+    ``max_command_gain`` (None: off) as in the module doc. Raises InvalidArgument when no lead gives ρ < 1."""
     N = int(period)
     if N != period or N < 4:
         raise InvalidArgument(f"period must be a whole number of samples ≥ 4, got {period}")
     if not (np.isfinite(gain) and 0 < gain <= 1):
         raise InvalidArgument(f"gain must lie in (0, 1], got {gain}")
+    if not (float(guard) >= 1.0):
+        raise InvalidArgument(f"guard must be ≥ 1 (inf: off), got {guard}")
+    if max_command_gain is not None and not (
+        np.isfinite(max_command_gain) and max_command_gain > 0
+    ):
+        raise InvalidArgument(f"max_command_gain must be > 0 or None, got {max_command_gain}")
     lf = learning_filter(
         design,
         2 * N,
@@ -115,6 +139,13 @@ def design_repetitive(
     ahead = int(design.preview)
     M = N // 2
     z = np.exp(2j * np.pi * lf.f / lf.fs)
+    volts_cap = np.ones_like(lf.f)
+    if max_command_gain is not None:
+        from pms.learn import _loop_parts
+
+        ff = np.abs(_loop_parts(design, lf.f, model)["FF"])
+        with np.errstate(divide="ignore"):
+            volts_cap = np.minimum(1.0, float(max_command_gain) / ff)
     rho_max = float(lf.rho_max)
     best = None
     for lead in range(max_lead + 1):
@@ -123,7 +154,7 @@ def design_repetitive(
         # L = γ z^ℓ has no magnitude of its own: lower Q where |1 − γ z^ℓ T̂| is not small
         # enough, so that the check holds at every harmonic of the period
         loop = np.abs(1 - gain * z**lead * lf.T) + gain * np.abs(lf.T) * lf.W_cl
-        Qk = np.minimum(lf.Q, rho_max / np.maximum(loop, 1e-12))
+        Qk = np.minimum(lf.Q, rho_max / np.maximum(loop, 1e-12)) * volts_cap
         score = float(np.sum(Qk))  # how much of the reference's harmonics is learned
         if best is None or score > best[0] + 1e-9:
             best = (score, lead, Qk, float(np.max(Qk * loop)))
@@ -137,7 +168,7 @@ def design_repetitive(
     lo, hi = (float(v) for v in design.travel)
     c_max = (hi - lo) if c_max is None else float(c_max)
     return _core.RepetitiveController(
-        N, q, gain=gain, lead=lead, ahead=ahead, c_max=c_max, table=table
+        N, q, gain=gain, lead=lead, ahead=ahead, c_max=c_max, table=table, guard=float(guard)
     )
 
 

@@ -25,6 +25,9 @@ def test_rejects_bad_construction():
         RepetitiveController(8, [1.0], gain=np.inf)
     with pytest.raises(ValueError, match="period"):
         RepetitiveController(0, [1.0])
+    for guard in (0.5, np.nan):
+        with pytest.raises(ValueError, match="guard"):
+            RepetitiveController(8, [1.0], guard=guard)
 
 
 def test_learns_each_phase_of_an_identity_plant():
@@ -35,6 +38,40 @@ def test_learns_each_phase_of_an_identity_plant():
         c = rc.step(d[k % 8] - c)  # y = c: e = d − c
     np.testing.assert_allclose(rc.table, d, atol=1e-9)
     assert rc.samples == 320
+
+
+def _run_identity(rc: RepetitiveController, d: np.ndarray, sign: float, periods: int):
+    """y = sign·c on an 8-phase table; returns the largest |e| seen."""
+    c, worst = float(rc.table[0]), 0.0
+    for k in range(d.size * periods):
+        e = d[k % d.size] - sign * c
+        worst = max(worst, abs(e))
+        c = rc.step(e)
+    return worst
+
+
+def test_guard_stops_a_diverging_learning():
+    # y = −c: every step of the learning makes the error 1 + gain times larger
+    d = np.array([1.0, -2.0, 0.5, 3.0, 0.0, -1.0, 2.5, 0.25])
+    free = RepetitiveController(8, [1.0], gain=0.5, c_max=100.0)
+    assert _run_identity(free, d, -1.0, 60) > 50.0
+    assert free.trips == 0 and free.guard == np.inf
+    rc = RepetitiveController(8, [1.0], gain=0.5, c_max=100.0, guard=1.3)
+    worst = _run_identity(rc, d, -1.0, 60)
+    # a period is at most guard × the best RMS before the trip, the next one step more
+    assert worst <= np.max(np.abs(d)) * 1.3 * 1.5 + 1e-9
+    assert rc.trips >= 3 and rc.weight <= 0.125
+    assert rc.best_rms == pytest.approx(np.sqrt(np.mean(d**2)), rel=1e-12)
+    rc.reset()
+    assert rc.trips == 0 and rc.weight == 1.0 and rc.best_rms == np.inf
+
+
+def test_guard_leaves_a_converging_learning_alone():
+    d = np.array([1.0, -2.0, 0.5, 3.0, 0.0, -1.0, 2.5, 0.25])
+    rc = RepetitiveController(8, [1.0], gain=0.5, guard=1.3)
+    _run_identity(rc, d, 1.0, 40)
+    np.testing.assert_allclose(rc.table, d, atol=1e-9)
+    assert rc.trips == 0 and rc.weight == 1.0 and rc.best_rms < 1e-9
 
 
 @settings(max_examples=60, deadline=None)
@@ -63,14 +100,14 @@ def test_bounded_for_any_error(errs, gain):
 
 
 def test_save_load_keeps_the_learned_table(tmp_path):
-    rc = RepetitiveController(10, [0.5, 0.25], gain=0.7, lead=1, ahead=3, c_max=5.0)
+    rc = RepetitiveController(10, [0.5, 0.25], gain=0.7, lead=1, ahead=3, c_max=5.0, guard=1.7)
     for k in range(57):
         rc.step(np.sin(0.3 * k))
     path = tmp_path / "rc.json"
     pms.save(rc, path)
     back = pms.load(path)
     assert isinstance(back, RepetitiveController)
-    for name in ("period", "gain", "lead", "ahead", "c_max"):
+    for name in ("period", "gain", "lead", "ahead", "c_max", "guard"):
         assert getattr(back, name) == getattr(rc, name)
     np.testing.assert_array_equal(back.table, rc.table)
     np.testing.assert_array_equal(back.taps, rc.taps)
@@ -101,11 +138,13 @@ def test_repetitive_loop_learns_sine600(design600):
     assert np.mean(per[-10:]) < RC_TOL
     assert design600.u_min <= res.u.min() and res.u.max() <= design600.u_max
     assert np.all(np.isfinite(rc.table))
+    assert rc.guard == 2.0 and rc.trips == 0  # converging: the guard never tripped
     with pytest.raises(ValueError, match="ahead"):
         pms.closed_loop_repetitive(
             bench.discrete_plant(FS), design600.core, rc, r, preview=design600.preview + 1
         )
 
 
-# measured on this bench and seed: 0.011 µm over periods 31-40 (benches/bench_learn.py)
-RC_TOL = 0.03
+# measured on this bench and seed: 0.0084 µm over periods 31-40 (0.027 without the
+# command-gain cap, max_command_gain=None)
+RC_TOL = 0.012

@@ -16,7 +16,10 @@ use pyo3::prelude::*;
 /// j mod N, refreshed once per period: c[j] = Σ q[|m|]·(c + gain·e[· + lead])[j − N + m].
 /// `taps` = q[0..=M] (half of the symmetric Q), `ahead` = the composite's preview; needs
 /// ahead + M + lead + 1 ≤ period. `step(e)` learns the error of command index k and returns
-/// the correction of index k + 1 + ahead.
+/// the correction of index k + 1 + ahead. `guard` (≥ 1, inf = off): a period of commands
+/// whose error RMS exceeds guard × the best period's puts the best period's table back,
+/// halves the relaxation weight a (c ← (1 − a)·c + a·Q(c + gain·e)) and holds the table for
+/// one period.
 #[pyclass(name = "RepetitiveController", module = "pms._core")]
 #[derive(Clone)]
 pub struct PyRepetitive {
@@ -33,7 +36,9 @@ fn f64_vec(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
 #[pymethods]
 impl PyRepetitive {
     #[new]
-    #[pyo3(signature = (period, taps, *, gain=1.0, lead=0, ahead=0, c_max=100.0, table=None))]
+    #[pyo3(signature = (period, taps, *, gain=1.0, lead=0, ahead=0, c_max=100.0, table=None,
+                        guard=f64::INFINITY))]
+    #[allow(clippy::too_many_arguments)] // the constructor's keyword arguments
     fn new(
         period: i64,
         taps: &Bound<'_, PyAny>,
@@ -42,6 +47,7 @@ impl PyRepetitive {
         ahead: i64,
         c_max: f64,
         table: Option<&Bound<'_, PyAny>>,
+        guard: f64,
     ) -> PyResult<Self> {
         if period < 1 || lead < 0 || ahead < 0 {
             return Err(PyValueError::new_err(format!(
@@ -50,6 +56,11 @@ impl PyRepetitive {
         }
         finite(gain, "gain")?;
         finite(c_max, "c_max")?;
+        if guard.is_nan() || guard < 1.0 {
+            return Err(PyValueError::new_err(format!(
+                "guard must be >= 1 (inf: off), got {guard}"
+            )));
+        }
         let taps = f64_vec(taps, "taps")?;
         let table = match table {
             Some(t) if !t.is_none() => Some(f64_vec(t, "table")?),
@@ -69,6 +80,7 @@ impl PyRepetitive {
             lead: lead as usize,
             ahead: ahead as usize,
             c_max,
+            guard,
         };
         RepetitiveOwned::owned(cfg, &taps, table.as_deref())
             .map(|inner| PyRepetitive { inner })
@@ -125,16 +137,38 @@ impl PyRepetitive {
     fn samples(&self) -> usize {
         self.inner.samples()
     }
+    /// The guard ratio (inf: off).
+    #[getter]
+    fn guard(&self) -> f64 {
+        self.inner.config().guard
+    }
+    /// The relaxation weight a in use (c ← (1 − a)·c + a·Q(c + gain·e)): 1, halved at each
+    /// guard trip since the last reset.
+    #[getter]
+    fn weight(&self) -> f64 {
+        self.inner.weight()
+    }
+    /// Periods that tripped the guard since the last reset.
+    #[getter]
+    fn trips(&self) -> usize {
+        self.inner.trips()
+    }
+    /// RMS of the best scored period's errors since the last reset (µm; inf before one).
+    #[getter]
+    fn best_rms(&self) -> f64 {
+        self.inner.best_rms()
+    }
     fn __repr__(&self) -> String {
         let c = self.inner.config();
         format!(
-            "RepetitiveController(period={}, taps={}, gain={}, lead={}, ahead={}, c_max={})",
+            "RepetitiveController(period={}, taps={}, gain={}, lead={}, ahead={}, c_max={}, guard={})",
             c.period,
             self.inner.taps().len(),
             c.gain,
             c.lead,
             c.ahead,
-            c.c_max
+            c.c_max,
+            c.guard
         )
     }
 }
@@ -151,7 +185,8 @@ type Trace4<'py> = (
 /// `closed_loop` with the repetitive reference modifier: the controller reads
 /// r_cmd[k + preview] = clip(r + c, lo, hi)[k + preview]; the repetitive controller (reset,
 /// table kept; its `ahead` must equal preview) learns e[k] = target[k] − (y[k] + noise[k])
-/// from sample `learn_from` on (before it, e = 0: the start-up from rest is not learned).
+/// from sample `learn_from` on (before it, e = NaN: the start-up from rest is neither learned
+/// nor scored by the guard).
 /// Returns (y, u, r_f, c): true output, control, filtered command, applied correction.
 #[pyfunction]
 #[pyo3(signature = (plant, controller, rc, r, target=None, noise=None, preview=0, limits=None,

@@ -277,6 +277,7 @@ def _enc_repetitive(rc: RepetitiveController) -> dict:
         "ahead": int(rc.ahead),
         "c_max": float(rc.c_max),
         "table": np.asarray(rc.table, dtype=np.float64).tolist(),
+        "guard": float(rc.guard),
     }
 
 
@@ -285,10 +286,11 @@ def _dec_repetitive(r: Reader) -> RepetitiveController:
     taps = r.matrix("taps", ndim=1)
     gain, c_max = r.float("gain"), r.float("c_max")
     table = r.matrix("table", ndim=1)
+    guard = r.float("guard", finite=False) if r.has("guard") else float("inf")  # older: none
     r.done()
     return r.build(
         lambda: RepetitiveController(
-            period, taps, gain=gain, lead=lead, ahead=ahead, c_max=c_max, table=table
+            period, taps, gain=gain, lead=lead, ahead=ahead, c_max=c_max, table=table, guard=guard
         )
     )
 
