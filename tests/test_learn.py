@@ -83,6 +83,26 @@ def test_condition_and_filter_shape(design600):
     assert lf2.rho <= lf2.rho_max and lf2.n_fft >= 2256 + 1024
 
 
+def test_command_gain_cap(design600):
+    """Q ≤ max_command_gain / |Ĝ⁻¹F| where a µm of command costs more than that at Γ̂⁻¹'s
+    input (the 600 Hz design inverts the mechanics: |FF| ≈ 36 at 1.2 kHz, 370 at 1.8 kHz)."""
+    from pms.learn import _loop_parts
+
+    kw = {"period": 100, "harmonic_hz": 600.0, "model_error_hz": 5e3}
+    free = learning_filter(design600, 2256, max_command_gain=None, **kw)
+    capped = learning_filter(design600, 2256, **kw)  # default 30
+    ff = np.abs(_loop_parts(design600, capped.f)["FF"])
+    assert np.all(capped.Q <= np.minimum(free.Q, 30.0 / ff) + 1e-12)
+    k1800 = int(np.argmin(np.abs(capped.f - 1800.0)))
+    assert ff[k1800] > 100 and free.Q[k1800] > 0.5  # learned without the cap
+    assert capped.Q[k1800] * ff[k1800] <= 30.0 + 1e-9
+    k600 = int(np.argmin(np.abs(capped.f - 600.0)))
+    assert ff[k600] < 30 and capped.Q[k600] == free.Q[k600]
+    for bad in (0.0, -1.0, np.nan):
+        with pytest.raises(InvalidArgument, match="max_command_gain"):
+            learning_filter(design600, 2256, max_command_gain=bad, **kw)
+
+
 def test_bad_input_names_the_problem_and_keeps_the_state(design600, r600):
     n = r600.size
     with pytest.raises(InvalidArgument, match="target has"):

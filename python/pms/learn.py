@@ -38,7 +38,13 @@ trial (zero-padded, so the filters are non-causal with the trial as preview):
 - **Q**: zero-phase, applied as a real spectral weight: the largest |Q| ≤ 1 meeting the
   condition at every frequency, Q = min(1, rho_max / (|1 − γ₀| + γ₀ W_cl)), smoothed by a
   running minimum then a running mean over ``smooth_hz`` (5 Hz; both keep it under the bound),
-  times an 8th-order low-pass magnitude at ``lowpass_hz`` (2.5 kHz) and the L cap. Where W_cl
+  times an 8th-order low-pass magnitude at ``lowpass_hz`` (2.5 kHz), the L cap and the
+  command cap: Q ≤ ``max_command_gain`` (30) / |Ĝ⁻¹F| where a µm of command costs more than
+  that at Γ̂⁻¹'s input (the feed-forward inverts the mechanics' roll-off: |Ĝ⁻¹F| is 36 at
+  1.2 kHz and 370 at 1.8 kHz for the 600 Hz design on the paper model). There nm of learned
+  noise were volts, dithering the hysteresis (trials measured 10-20 % above the unlearned one
+  on the paper bench) and, on held-out seed 100, saturating u into a limit cycle (trials at
+  1-7 µm; the sine was validated at 0.053 µm, 0.016 with the cap). Where W_cl
   grows with frequency it is a low-pass; it is also 0 where the feedback's |S| peaks (there
   the loop is not robust to the model error and nothing may be learned). ``q_hz`` forces a
   plain low-pass instead. ``LearningFilter.rho`` is the value reached.
@@ -327,6 +333,7 @@ def learning_filter(
     period: float | None = None,
     harmonic_hz: float | None = None,
     pad: int | None = None,
+    max_command_gain: float | None = 30.0,
 ) -> LearningFilter:
     """L, Q for a trial of n samples of ``design`` (see the module doc); q_hz forces Q's corner
     (the condition is still evaluated and reported in ``rho``)."""
@@ -357,6 +364,15 @@ def learning_filter(
     L = np.where(Tmag > 1e-12, 1.0 / np.where(Tmag > 1e-12, T, 1.0), 0.0)
     # cap |L| where T̂ is small: beyond the loop's band there is nothing to follow
     cap = np.minimum(1.0, max_inverse_gain * Tmag)
+    if max_command_gain is not None:
+        if not (np.isfinite(max_command_gain) and max_command_gain > 0):
+            raise InvalidArgument(f"max_command_gain must be > 0 or None, got {max_command_gain}")
+        # and where a µm of command costs more than max_command_gain µm at Γ̂⁻¹'s input (the
+        # feed-forward Ĝ⁻¹F inverts the mechanics' roll-off): nm of learned noise there would
+        # be volts, minor loops of the hysteresis and saturation
+        ff = np.abs(_loop_parts(design, f, model)["FF"])
+        with np.errstate(divide="ignore"):
+            cap = cap * np.minimum(1.0, float(max_command_gain) / ff)
 
     def rho_of(Q: np.ndarray) -> float:
         on = Q > 0  # Q = 0 where W_cl = inf (no robust stability there): nothing learned
