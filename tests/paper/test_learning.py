@@ -49,11 +49,13 @@ def test_rows_learn_the_sine_and_the_raster(run):
         assert len(r["repeat_rms_um"]) == 2 and min(r["repeat_rms_um"]) > 0
     assert (sine["target"], ras["target"]) == ("r", "F r")
     assert (sine["period"], ras["period"]) == (100, 200)
-    # measured (seed 3): sine600 0.020 → 0.0090 µm, raster 0.14 → 0.0042 µm, true y, fresh noise
-    assert sine["validated_rms_um"] < 0.015
+    # measured (seed 3, 0.5 s trials): sine600 0.017 → 0.0041 µm, raster 0.14 → 0.0035 µm,
+    # true y, fresh noise; both monotone (with the scenario's own 0.1 s the sine measured
+    # 0.0057 µm and was not: trials 0.0114-0.0127 µm after 0.0114)
+    assert sine["validated_rms_um"] < 0.005
     assert ras["first_true_rms_um"] > 0.1
-    assert ras["validated_rms_um"] < 0.008
-    assert ras["monotone"]
+    assert ras["validated_rms_um"] < 0.0045
+    assert sine["monotone"] and ras["monotone"]
 
 
 def test_figures_are_written(run):
@@ -78,6 +80,8 @@ def test_bad_input(design600):
         learning_rows(object(), {"sine600": design600}, FS, say=lambda m: None)
     with pytest.raises(InvalidArgument, match="non-empty"):
         learning_rows(bench, {}, FS, say=lambda m: None)
+    with pytest.raises(InvalidArgument, match="min_duration_s"):
+        learning_rows(bench, {"sine600": design600}, FS, min_duration_s=-1, say=lambda m: None)
 
 
 def test_raster_and_period():

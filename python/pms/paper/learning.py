@@ -10,6 +10,14 @@ bench runs ``trials`` trials from rest (``pms.closed_loop_trial``: the loop step
 LVDT noise each trial), learning after each; then one more trial with new noise validates the
 learned command, scored on the TRUE y over the settled half of the run.
 
+Each trial lasts at least ``min_duration_s`` (0.5 s: the sine's 0.1 s and the raster's 0.2 s
+are continued to 0.5 s, the square's is 0.5 s). At the noise floor the measured RMS of a trial
+is mostly the LVDT noise and what the loop makes of it: the feedback passes it to u, and the
+stage's hysteresis turns that dither into a true-y error several times the linear loop's
+response to it (seed 101, raster: 0.009 µm RMS fresh each trial, 50-800 Hz, against 0.0028
+for T·n), so one fixed command measures a spread of RMS that shrinks only with the length
+scored: 3-19 % over 5 reruns with 1000-2000 scored samples, against a 10 % monotonicity rule.
+
 - target: r for a smooth reference (the sine), F r for the others (a square's edge cannot be
   followed; the raster's turnarounds through F), as the tracking rows score them;
 - the learning is periodic (``period`` = the fewest samples holding whole periods of the
@@ -132,9 +140,10 @@ def _one(
     model_error: Any,
     options: Mapping[str, Any],
     repeat: int,
+    min_duration_s: float = 0.0,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     t0, c0 = time.perf_counter(), time.process_time()
-    n_run = round(sc.duration_s * fs)
+    n_run = round(max(sc.duration_s, float(min_duration_s)) * fs)
     r = np.asarray(sc.signal(np.arange(n_run + REFERENCE_TAIL) / fs), dtype=float)
     # the loop clamps a reference outside the design's travel (e.g. the sine's lead-in from 0 µm
     # below an identified travel starting at 0.05 µm): learn and score what it can follow
@@ -210,12 +219,15 @@ def learning_rows(
     say: Callable[[str], None] = print,
     learn_options: Mapping[str, Any] | None = None,
     repeat: int = 0,
+    min_duration_s: float = 0.5,
 ) -> tuple[list[dict[str, Any]], list[Path]]:
     """ILC rows for each scenario in ``design_by_scenario`` (name → ``CompositeDesign``) and,
     with ``raster``, the 100 Hz raster (see the module doc). ``bench``: a ``PMSModel`` or a
     ``pms.benches.Bench`` (the trials' truth); ``model``: the learning model (default each
     design's own); ``model_error``: its W_m; ``repeat``: run the learned command that many more
-    times (``repeat_rms_um``, measured). Returns the rows and the figures written."""
+    times (``repeat_rms_um``, measured); ``min_duration_s``: each trial lasts at least this long
+    (the scenario's reference continued; see the module doc). Returns the rows and the figures
+    written."""
     if not hasattr(bench, "discrete_plant"):
         raise InvalidArgument(
             f"bench must be a PMSModel or a pms.benches.Bench, got {type(bench).__name__}"
@@ -233,6 +245,8 @@ def learning_rows(
         raise InvalidArgument(f"trials must be ≥ 1, got {trials}")
     if int(repeat) < 0:
         raise InvalidArgument(f"repeat must be ≥ 0, got {repeat}")
+    if not (np.isfinite(min_duration_s) and 0 <= min_duration_s <= 10):
+        raise InvalidArgument(f"min_duration_s must lie in [0, 10] s, got {min_duration_s}")
     todo = [(SCENARIOS.get(n, RASTER), d) for n, d in design_by_scenario.items()]
     if raster and RASTER.name not in design_by_scenario:
         base = design_by_scenario.get("square20", next(iter(design_by_scenario.values())))
@@ -252,6 +266,7 @@ def learning_rows(
             model_error,
             learn_options or {},
             int(repeat),
+            float(min_duration_s),
         )
         rows.append(row)
         traces[sc.name] = tr
