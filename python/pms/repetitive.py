@@ -26,7 +26,7 @@ refreshes every entry once per period (``pms_core::repetitive``):
   correction of a few nm at 2-3 kHz would otherwise cost tens of volts through the inverse of
   the mechanics and drive u into saturation (on held-out seed 100 the loop then fell into a
   saturation limit cycle: 2.3 µm; with the cap 0.059 µm, periods 31-40).
-- **Guard** (as :func:`pms.learn`'s, ``guard`` = 2): each period of commands is scored by the
+- **Guard** (as :func:`pms.learn`'s, ``guard`` = 3): each period of commands is scored by the
   mean square of its N errors; the table of the best period so far is kept (no allocation: a
   2N buffer fixed at construction). A period whose error RMS is more than ``guard`` × the best
   puts the best table back, halves the relaxation weight a of the update c ← (1 − a)·c +
@@ -105,16 +105,19 @@ def design_repetitive(
     max_lead: int = 8,
     c_max: float | None = None,
     table: Any = None,
-    guard: float = 2.0,
+    guard: float = 3.0,
     max_command_gain: float | None = 30.0,
     **filter_options: Any,
 ) -> Any:
     """A ``RepetitiveController`` for ``design`` and a reference of ``period`` samples (see the
     module doc). ``model`` / ``model_error``: the identified model and its W_m, as for
-    :func:`pms.learn`. c_max defaults to the travel's span; ``guard`` (≥ 1, ``inf`` off; 2: a
-    period's score is noisier than a trial's and the start-up transient is not monotone, 1.3
-    tripped on it and slowed the paper bench from 0.0056 to 0.0090 µm) and
-    ``max_command_gain`` (None: off) as in the module doc. Raises InvalidArgument when no lead gives ρ < 1."""
+    :func:`pms.learn`. c_max defaults to the travel's span; ``guard`` (≥ 1, ``inf`` off; 3: one
+    period's score is noisier than a trial's, the start-up transient is not monotone and an
+    output step of the bench grows the error without the learning being at fault: 1.3 tripped
+    on the paper bench's transient and slowed it from 0.0056 to 0.0090 µm, 2 tripped on
+    two_modes_disturbed's step and the ramp back kicked its loop into saturation, 0.17 → 4.1
+    µm) and ``max_command_gain`` (None: off) as in the module doc. Raises InvalidArgument when
+    no lead gives ρ < 1."""
     N = int(period)
     if N != period or N < 4:
         raise InvalidArgument(f"period must be a whole number of samples ≥ 4, got {period}")

@@ -138,7 +138,7 @@ def test_repetitive_loop_learns_sine600(design600):
     assert np.mean(per[-10:]) < RC_TOL
     assert design600.u_min <= res.u.min() and res.u.max() <= design600.u_max
     assert np.all(np.isfinite(rc.table))
-    assert rc.guard == 2.0 and rc.trips == 0  # converging: the guard never tripped
+    assert rc.guard == 3.0 and rc.trips == 0  # converging: the guard never tripped
     with pytest.raises(ValueError, match="ahead"):
         pms.closed_loop_repetitive(
             bench.discrete_plant(FS), design600.core, rc, r, preview=design600.preview + 1
