@@ -16,9 +16,12 @@ held-out seeds 100-102 (``pms.benches.HELD_OUT_SEEDS``; never tuned on).
 
 Each ILC row: RMS(target − y_measured) per trial over the settled half (trial 1 unlearned),
 then a fresh validation trial with new noise scored on the TRUE y; monotone = after the third
-trial no trial more than 10 % above the best so far; u range over the validation run.
-Repetitive control (sine600, N = 100 samples = three 600 Hz periods): RMS of r − y (true) per
-600 Hz period over 40 periods after the 20 ms lead-in, in the Rust loop.
+trial no trial more than 10 % above the best so far; u range over the validation run. Trials
+last at least 0.5 s (``learning_rows``' ``min_duration_s``: the sine's and the raster's
+references continued). Repetitive control (sine600, N = 100 samples = three 600 Hz periods,
+``design_repetitive``'s defaults: guard 3, command-gain cap 30): RMS of r − y (true) per 600 Hz
+period over 40 periods after the 20 ms lead-in, in the Rust loop; ``trips`` = guard trips. The
+RC step's latency: ``cargo run -p pms-core --release --example repetitive_latency``.
 """
 
 from __future__ import annotations
@@ -159,7 +162,7 @@ def main() -> None:
         )
         print(
             f"{'bench':<20} {'lead':>4} {'p1':>7} {'p10':>7} {'p20':>7} {'p40':>7} "
-            f"{'mean 31-40':>10}  u range"
+            f"{'mean 31-40':>10} {'trips':>5}  u range"
         )
         for name, per, rc, ulo, uhi, _ in rc_rows:
             if per is None:
@@ -169,7 +172,7 @@ def main() -> None:
             print(
                 f"{name:<20} {rc.lead:4d} "
                 + " ".join(f"{x:7.4f}" for x in pick)
-                + f" {np.mean(per[30:40]):10.4f}  [{ulo:5.1f},{uhi:5.1f}]"
+                + f" {np.mean(per[30:40]):10.4f} {rc.trips:5d}  [{ulo:5.1f},{uhi:5.1f}]"
             )
 
 
