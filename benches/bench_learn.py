@@ -5,9 +5,9 @@
 
 Each bench is identified from its own recording as ``pms reproduce`` does
 (``pms.identify.identify``, fresh LVDT noise per experiment) and the designs are made on the
-identified model as ``pms reproduce`` makes its ``composite_ref`` rows (the scenario's
-feed-forward, the reference-aware H∞ feedback; ``mixsyn``, one H∞ solve, on every bench for
-time). The learning uses the identified model and the identification's W_m
+identified model as ``pms reproduce`` makes the ``composite_inner_ref`` rows it learns on (the
+scenario's feed-forward, the reference-aware H∞ feedback inside Γ̂⁻¹ with the identified output
+tones rejected; ``mixsyn``, one H∞ solve, on every bench for time). The learning uses the identified model and the identification's W_m
 (``pms.paper.learning.learning_rows``); the raster shares the square's feedback. ``--cache``
 keeps the identified models and designs (they are not what is timed here).
 
@@ -54,7 +54,7 @@ def bench_of(name: str):
 
 def identified(name: str, bench, cache: Path | None):
     """(model, W_m, designs by scenario) for a bench: identified, then designed on it."""
-    path = None if cache is None else cache / f"{name}.pkl"
+    path = None if cache is None else cache / f"{name}.inner.pkl"
     if path is not None and path.exists():
         return pickle.loads(path.read_bytes())
     calls = [0]
@@ -76,15 +76,18 @@ def identified(name: str, bench, cache: Path | None):
             harmonics=sc.harmonics if sc.smooth else None,
         )
         fb = synthesis.design_feedback(model, method="mixsyn", reference_hz=sc.reference_hz)
+        tones = [f for f, _, _ in ident.disturbance.tones] if ident.disturbance else []
         d = design_composite(
             model,
             FS,
+            variant="inner",
             reference_hz=sc.reference_hz,
             feedback_design=fb,
             prefilter_hz=ff.prefilter_hz,
             feedforward_design=ff,
+            reject_tones_hz=tones or None,
         )
-        d.name = "composite_ref"
+        d.name = "composite_inner_ref"
         designs[sname] = d
     out = (model, ident.W_m, designs)
     if path is not None:

@@ -102,8 +102,8 @@ def scenario_period(fs: float, reference_hz: float, max_periods: int = 12) -> in
 
 
 def raster_design(design: Any, fs: float) -> Any:
-    """The raster's composite design: ``design``'s model and feedback, a feed-forward (F a
-    smoothing pre-filter keeping ≥ 0.95 at 100 Hz) of its own."""
+    """The raster's composite design: ``design``'s model, feedback and rejected tones, a
+    feed-forward (F a smoothing pre-filter keeping ≥ 0.95 at 100 Hz) of its own."""
     from pms.design.composite import design_composite
 
     if design.feedback_design is None:
@@ -115,6 +115,7 @@ def raster_design(design: Any, fs: float) -> Any:
         variant=design.variant,
         feedback_design=design.feedback_design,
         smooth_reference=False,
+        reject_tones_hz=design.info.get("tones_rejected_hz"),
         name="composite_raster",
     )
     return d
