@@ -231,10 +231,10 @@ def test_cli_rejects_bad_rate(tmp_path, capsys):
 def test_learning_rows(quick):
     """The learning rows: both scenarios and the raster, each validated in a fresh trial on
     the true y, u inside the range, the report's section and figures. On this bench (nominal
-    design model, 60 % runs, seed 3; the inner composite_inner_ref as the base) learning takes
-    square20 0.032 → 0.0096 µm (0.30×), the raster 0.099 → 0.0055 (0.06×) and the sine
-    0.022 → 0.016 (0.74×); asserted with the trial-to-trial spread of a learned command (up to
-    19 %) and a factor 2 on the small ratios as margin: ≤ 0.5×, ≤ 0.12×, < 1×."""
+    design model, 60 % runs, seed 3; the inner composite_inner_ref as the base, trials of at
+    least 0.5 s) learning takes square20 0.032 → 0.0096 µm (0.30×), the raster 0.100 → 0.0045
+    (0.045×) and the sine 0.022 → 0.0024 (0.11×); asserted with about 1.7× as margin (a
+    learned command's RMS still moves by up to 11 % between reruns): ≤ 0.5×, ≤ 0.08×, ≤ 0.2×."""
     report, out, _ = quick
     rows = {r["scenario"]: r for r in report.learning}
     assert set(rows) == {"square20", "sine600", "raster"}
@@ -243,8 +243,8 @@ def test_learning_rows(quick):
         assert r["u_in_range"], name
         assert np.isfinite(r["validated_rms_um"]) and r["validated_rms_um"] > 0
     assert rows["square20"]["validated_rms_um"] < 0.5 * rows["square20"]["first_true_rms_um"]
-    assert rows["raster"]["validated_rms_um"] < 0.12 * rows["raster"]["first_true_rms_um"]
-    assert rows["sine600"]["validated_rms_um"] < rows["sine600"]["first_true_rms_um"]
+    assert rows["raster"]["validated_rms_um"] < 0.08 * rows["raster"]["first_true_rms_um"]
+    assert rows["sine600"]["validated_rms_um"] < 0.2 * rows["sine600"]["first_true_rms_um"]
     md = (out / "report.md").read_text()
     assert "## Learning control" in md
     assert (out / "learning_convergence.png").exists() and (out / "learning_errors.png").exists()
