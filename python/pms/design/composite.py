@@ -117,30 +117,14 @@ class CompositeDesign:
 
     def sector(self) -> tuple[float, float]:
         """The hysteresis gain sector [k_min, k_max] (µm/V) the feedback must be stable over."""
-        if self.feedback_design is not None:
-            hg = self.feedback_design.hysteresis
-            return float(hg.k_min), float(hg.k_max)
-        # the PID baseline is tuned for a gain margin of 2.5 about k_h, not on a derived sector
-        return 0.7 * self.k_h, 1.3 * self.k_h
+        return _sector(self.feedback_design, self.k_h)
 
     def discrete_loop_radius(self, gain: float) -> float:
         """Spectral radius of the sampled loop: ZOH of gain·G with the discrete feedback as run
         (< 1: stable). In the inner variant the feedback's k_h is divided out again."""
         if self.feedback is None:
             raise ValueError(f"{self.name} has no feedback")
-        Ap, Bp, Cp, _ = (np.asarray(m, dtype=float) for m in self.model.zoh_matrices(self.fs))
-        Ak, Bk, Ck, Dk = filter_statespace(self.feedback)
-        g = gain / self.k_h if self.variant == "inner" else gain
-        Bp = Bp.reshape(-1, 1) * g
-        Cp = Cp.reshape(1, -1)
-        n, m = Ap.shape[0], Ak.shape[0]
-        # u = Ck xk + Dk e, e = −Cp xp (y is read before u: no algebraic loop)
-        A = np.zeros((n + m, n + m))
-        A[:n, :n] = Ap - Bp @ (Dk * Cp)
-        A[:n, n:] = Bp @ Ck
-        A[n:, :n] = -Bk @ Cp
-        A[n:, n:] = Ak
-        return float(np.max(np.abs(np.linalg.eigvals(A))))
+        return _loop_radius(self.model, self.fs, self.feedback, self.k_h, self.variant, gain)
 
     def summary(self) -> dict[str, Any]:
         """JSON-friendly description of the design (for the report)."""
@@ -290,36 +274,29 @@ def design_composite(
     rejection: ToneRejection | None = None
     if K is not None:
         prewarp = reference_hz if reference_hz is not None else _crossover_hz(model, K, k_h)
+        sector = _sector(fb_design, k_h)
         if tones:
-            rejection = tone_rejection(
-                k_h * model.G(),
-                K,
-                tones,
-                fs=fs,
-                prewarp_hz=prewarp,
-                delay_s=float(getattr(model, "delay", 0.0)),
-                bandwidth_hz=tone_bandwidth_hz,
-            )
-            K = rejection.K
-        # In the inner variant the feedback output is a µm target for Γ̂⁻¹ (see module doc).
-        K_used = K * k_h if variant == "inner" else K
-        unstable = _rhp_poles(K_used)
-        if unstable.size:
-            raise DesignInfeasible(
-                "the feedback controller K has pole(s) in the right half-plane at "
-                + ", ".join(
-                    f"{q.real:.6g}" if q.imag == 0 else f"{q.real:.6g}{q.imag:+.6g}j"
-                    for q in unstable
+            # resonant terms at the tones; in auto mode their bandwidth is halved (from what
+            # tone_rejection's |S|-peak rule chose) until the sampled loop holds over the sector
+            widths = tone_bandwidth_hz
+            for _ in range(6):
+                rejection = tone_rejection(
+                    k_h * model.G(),
+                    K,
+                    tones,
+                    fs=fs,
+                    prewarp_hz=prewarp,
+                    delay_s=float(getattr(model, "delay", 0.0)),
+                    bandwidth_hz=widths,
                 )
-                + " rad/s: pms's filters run stable controllers only (a loop that needs an "
-                "unstable K fails as soon as it saturates)"
-            )
-        # The resonant terms put poles at |z| = 1 − 4e-5, where the polynomial roots of an SOS
-        # conversion lose them (one came out at |z| = 1 + 4e-4): keep that K in state space.
-        form = "ss" if rejection is not None else "sos"
-        fb_filter = synthesis.to_discrete(
-            K_used, fs, method="tustin", prewarp_hz=prewarp, form=form
-        )
+                fb_filter = _discrete_feedback(rejection.K, k_h, variant, fs, prewarp, "ss")
+                radii = _sector_radii(model, fs, fb_filter, k_h, variant, sector)
+                if tone_bandwidth_hz is not None or np.max(radii) < 1.0:
+                    break
+                widths = [b / 2 for b in rejection.bandwidth_hz]
+            K = rejection.K
+        else:
+            fb_filter = _discrete_feedback(K, k_h, variant, fs, prewarp, "sos")
 
     hyst_inv = model.hysteresis.inverse() if feedforward else None
     inv = inverse if feedforward else None
@@ -386,7 +363,7 @@ def design_composite(
         # map, the ZOH and the resonant terms added after the synthesis).
         k_lo, k_hi = design.sector()
         gains = np.linspace(k_lo, k_hi, 7)
-        radii = np.array([design.discrete_loop_radius(k) for k in gains])
+        radii = _sector_radii(model, fs, fb_filter, k_h, variant, (k_lo, k_hi))
         if np.max(radii) >= 1.0:
             bad = gains[radii >= 1.0] / k_h
             what = (
@@ -425,3 +402,55 @@ def _crossover_hz(model: Any, K: Any, k_h: float) -> float:
     L = np.abs(k_h * freqresp_hz(model.G(), f) * freqresp_hz(K, f))
     i = np.nonzero(np.diff(np.sign(L - 1.0)) != 0)[0]
     return float(f[i[0]]) if len(i) else 100.0
+
+
+def _discrete_feedback(K: Any, k_h: float, variant: str, fs: float, prewarp: float, form: str):
+    """The Rust filter of K as it runs: k_h K in the inner variant (its output is a µm target
+    for Γ̂⁻¹), prewarped Tustin; a K with a right-half-plane pole is refused by name."""
+    K_used = K * k_h if variant == "inner" else K
+    unstable = _rhp_poles(K_used)
+    if unstable.size:
+        raise DesignInfeasible(
+            "the feedback controller K has pole(s) in the right half-plane at "
+            + ", ".join(
+                f"{q.real:.6g}" if q.imag == 0 else f"{q.real:.6g}{q.imag:+.6g}j" for q in unstable
+            )
+            + " rad/s: pms's filters run stable controllers only (a loop that needs an "
+            "unstable K fails as soon as it saturates)"
+        )
+    # Resonant terms put poles at |z| = 1 − 4e-5, where the polynomial roots of an SOS
+    # conversion lose them (one came out at |z| = 1 + 4e-4): such a K stays in state space.
+    return synthesis.to_discrete(K_used, fs, method="tustin", prewarp_hz=prewarp, form=form)
+
+
+def _sector(fb_design: FeedbackDesign | None, k_h: float) -> tuple[float, float]:
+    """The hysteresis gain sector [k_min, k_max] (µm/V) the feedback must be stable over."""
+    if fb_design is not None:
+        return float(fb_design.hysteresis.k_min), float(fb_design.hysteresis.k_max)
+    # the PID baseline is tuned for a gain margin of 2.5 about k_h, not on a derived sector
+    return 0.7 * k_h, 1.3 * k_h
+
+
+def _sector_radii(model, fs, feedback, k_h, variant, sector, n: int = 7) -> np.ndarray:
+    """Spectral radius of the sampled loop at n gains across the sector."""
+    return np.array(
+        [_loop_radius(model, fs, feedback, k_h, variant, g) for g in np.linspace(*sector, n)]
+    )
+
+
+def _loop_radius(model, fs, feedback, k_h, variant, gain) -> float:
+    """Spectral radius of the sampled loop: ZOH of gain·G with the discrete feedback as run
+    (< 1: stable). In the inner variant the feedback's k_h is divided out again."""
+    Ap, Bp, Cp, _ = (np.asarray(m, dtype=float) for m in model.zoh_matrices(fs))
+    Ak, Bk, Ck, Dk = filter_statespace(feedback)
+    g = gain / k_h if variant == "inner" else gain
+    Bp = Bp.reshape(-1, 1) * g
+    Cp = Cp.reshape(1, -1)
+    n, m = Ap.shape[0], Ak.shape[0]
+    # u = Ck xk + Dk e, e = −Cp xp (y is read before u: no algebraic loop)
+    A = np.zeros((n + m, n + m))
+    A[:n, :n] = Ap - Bp @ (Dk * Cp)
+    A[:n, n:] = Bp @ Ck
+    A[n:, :n] = -Bk @ Cp
+    A[n:, n:] = Ak
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
