@@ -61,9 +61,17 @@ def test_default_plan_fits_the_bench_budget():
     plan = identification_plan(FS, u_min=U_MIN, u_max=U_MAX)
     assert plan.duration <= MAX_BENCH_TIME
     assert plan.u.min() >= U_MIN and plan.u.max() <= U_MAX
-    # The experiments come in the documented order: creep, multisine, FORCs, triangles.
+    assert plan.duration == pytest.approx(478.7, abs=0.5)  # 160 s of it high-frequency records
+    # The experiments come in the documented order: creep, multisine, FORCs, triangles, the
+    # operating records, the high-frequency records last.
     o = plan.offsets
     assert o["creep"] < o["multisine"] < o["forc"] < o["triangles"]
+    assert o["operating_check"] < o["hf"] < o["hf_check"]
+    for name, periods in (("hf", 100), ("hf_check", 60)):
+        e = plan.experiments[name]
+        assert e.info["periods"] == periods
+        assert e.info["freqs"].min() >= 300.0 and 5900.0 < e.info["freqs"].max() <= 6000.0
+        assert e.info["freqs"].size > 250  # ~1 % apart: a mode of ζ 0.01 spans two lines
     with pytest.raises(ValueError, match="bench time"):
         identification_plan(FS, u_min=U_MIN, u_max=U_MAX, creep_hold=500.0)
 

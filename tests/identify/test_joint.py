@@ -143,3 +143,34 @@ def test_one_member_fast_delay_mode_and_error_account():
     assert ident.W_m_at([100.0, 1000.0]).min() > 0
     text = ident.summary()
     assert "extra modes" in text and "delay" in text and "W_m" in text
+
+
+def test_low_crest_multisine_keeps_its_lines():
+    """The high-frequency record's crest-factor reduction changes only the phases: the same
+    lines with the same amplitudes, nothing elsewhere, a lower peak for the same RMS."""
+    kw = {
+        "u_min": -20.0,
+        "u_max": 120.0,
+        "triangle": 0.0,
+        "amplitude": 30.0,
+        "f_min": 300.0,
+        "f_max": 6000.0,
+        "lines": 300,
+        "periods": 2,
+        "seed": 12,
+        "tilt": 1.0,
+    }
+    plain = signals.operating(FS, **kw)
+    low = signals.operating(FS, crest=100, **kw)
+    n = round(FS)
+    a, b = plain.u[plain.fit][:n], low.u[low.fit][:n]
+    assert np.allclose(a, plain.u[plain.fit][n : 2 * n])  # still periodic
+    assert np.allclose(b, low.u[low.fit][n : 2 * n])
+    assert signals.crest_factor(b) < 0.75 * signals.crest_factor(a)  # measured 2.78 against 3.93
+    assert np.max(np.abs(b - 50.0)) == pytest.approx(30.0)
+    A, B = np.abs(np.fft.rfft(a - a.mean())), np.abs(np.fft.rfft(b - b.mean()))
+    k = low.info["freqs"].astype(int)
+    np.testing.assert_allclose(B[k] / B[k].max(), A[k] / A[k].max(), rtol=1e-9)
+    other = np.ones(B.size, bool)
+    other[k] = False
+    assert B[other].max() < 1e-9 * B[k].max()

@@ -2,7 +2,7 @@
 
 :func:`identify_model` plays one input on ``run`` — a callable that plays an array of volts at
 ``fs`` and returns the measured µm (a simulated bench, a rig's driver, or recorded data) — made of
-seven experiments back to back (see :func:`identification_plan`; ≈ 335 s of bench time by
+nine experiments back to back (see :func:`identification_plan`; ≈ 480 s of bench time by
 default, ≤ 10 min in any case):
 
 1. a long up-step and a down-step (creep; the down-step is its held-out check), after a rest
@@ -16,7 +16,13 @@ default, ≤ 10 min in any case):
    slope without leaning on Ĝ at high frequency,
 6. an operating-kind record: a 1-1500 Hz multisine riding on a 2 Hz triangle of ±40 V (for
    the default range), periodic; the linear part is fitted on it through Γ̂,
-7. another realisation of it, held out (per-band errors and W_m).
+7. another realisation of it, held out (per-band errors and W_m),
+8. a high-frequency record: 300 lines from 300 Hz to 6 kHz (crest factor lowered, ±35 V
+   peak, amplitudes rising with frequency) riding on a 2 Hz triangle of ±30 V, 100 periods
+   of 1 s: where |G| is 1e-4-1e-5 (the family's modes, 1.5-5 kHz) the lines stand above the
+   LVDT noise only after that much averaging,
+9. another realisation of it (60 periods), held out: the mode search's check and W_m's lines
+   above 300 Hz.
 
 The fits, in order (``Identification.reasons`` says what was chosen and why):
 
@@ -32,10 +38,13 @@ The fits, in order (``Identification.reasons`` says what was chosen and why):
   structured parameters (τ, amplifier,
   mechanics, delay, extra modes; gain fixed to 1 so that Γ̂ carries it and a wrong local slope
   of Γ̂ is left as a residual) by weighted least squares on the lines of the periodic records
-  through x = G_c Γ̂(u) (the operating record to 1 kHz, the small-signal multisine above);
-  the delay from a phase grid of 0-4 samples refined jointly, the modes (ζ ≤ 0.2, inside the
-  lines' band) added one at a time while the held-out cost falls by more than 10 %, the delay
-  grid run again after each; repeated while the held-out cost falls;
+  through x = G_c Γ̂(u) (the operating record to 1 kHz, the small-signal multisine above,
+  the high-frequency record from 300 Hz); the delay from a phase grid of 0-4 samples refined
+  jointly, the modes (ζ ≤ 0.2, inside the lines' band) added one at a time, started on the
+  highest peaks of |Y/(Ĝ X)| (each pinned to its peak while the rest settles, then freed) and
+  kept while the held-out cost falls by more than 10 % *and* the mode stands on a peak of the
+  data over the model without it (10 % and 4 standard errors), the delay grid run again after
+  each; repeated while the held-out cost falls;
 * the whole model is validated on the held-out triangles and the held-out operating record
   (NRMSE and the error's part below/above 50 Hz), and W_m(s) is built from the held-out
   relative error of the linear part (:func:`pms.identify.joint.uncertainty_weight`).
@@ -109,6 +118,25 @@ _ORDER = (
     "operating_slow",
     "operating",
     "operating_check",
+    "hf",
+    "hf_check",
+)
+#: The high-frequency records (``hf``/``hf_check``): a low-crest multisine of 300 log-spaced
+#: lines from _HF_LO to _HF_HI Hz riding on a 2 Hz triangle, many periods (the lines at 1-6 kHz
+#: stand above the LVDT noise only after averaging: |G| is ~1e-5 at 4 kHz above a 1.8 kHz mode).
+_HF_LO, _HF_HI = 300.0, 6000.0
+#: Which periodic records the linear part is fitted on and held out on, and in which band:
+#: the operating record to _SPLIT_HZ, the small-signal multisine above it, the
+#: high-frequency records from _HF_LO to their top.
+_FIT_PARTS = (
+    ("operating", "fit", 0.0, _SPLIT_HZ),
+    ("multisine", "fit", _SPLIT_HZ, 6e3),
+    ("hf", "fit", _HF_LO, 1.05 * _HF_HI),
+)
+_VAL_PARTS = (
+    ("operating_check", "fit", 0.0, _SPLIT_HZ),
+    ("multisine", "validate", _SPLIT_HZ, 6e3),
+    ("hf_check", "fit", _HF_LO, 1.05 * _HF_HI),
 )
 
 
@@ -155,6 +183,8 @@ def identification_plan(
     speed: float | None = None,
     operating_periods: int = 8,
     check_periods: int = 4,
+    hf_periods: int = 100,
+    hf_check_periods: int = 60,
 ) -> Plan:
     """The experiment sequence of :func:`identify_model` for a rig with range [u_min, u_max].
 
@@ -164,7 +194,10 @@ def identification_plan(
     (default: the range per second); ``operating_periods`` s of the operating-kind signal
     (:func:`signals.operating`: ±40 % of the half-range triangle at 2 Hz plus a 1-1500 Hz
     multisine) that the linear part and Γ̂ are fitted on jointly, and ``check_periods`` s of
-    another realisation that is only validated on. Raises ValueError over 10 minutes.
+    another realisation that is only validated on; ``hf_periods`` and ``hf_check_periods`` s of
+    the high-frequency records (300 lines from 300 Hz to 6 kHz, crest factor lowered, peak
+    25 % of the range, on a ±21 % triangle at 2 Hz; fitted / held out): the modes of the
+    family (1.5-5 kHz) and W_m's lines above 1 kHz. Raises ValueError over 10 minutes.
     """
     signals.check_range(u_min, u_max)
     fs = _checks.positive("fs", fs)
@@ -207,6 +240,19 @@ def identification_plan(
     )
     ex["operating_check"] = signals.operating(
         fs, u_min=u_min, u_max=u_max, periods=check_periods, seed=11, **op
+    )
+    hf = {
+        "triangle": 0.2143 * span,
+        "amplitude": 0.25 * span,
+        "f_min": _HF_LO,
+        "f_max": _HF_HI,
+        "lines": 300,
+        "tilt": 1.0,
+        "crest": 100,
+    }
+    ex["hf"] = signals.operating(fs, u_min=u_min, u_max=u_max, periods=hf_periods, seed=12, **hf)
+    ex["hf_check"] = signals.operating(
+        fs, u_min=u_min, u_max=u_max, periods=hf_check_periods, seed=13, **hf
     )
     # the fitted operating record's move and first (transient) period, SLOW_FACTOR times slower: the same
     # minor loops, measured quasi-statically (Γ̂ without leaning on Ĝ at high frequency)
@@ -578,6 +624,19 @@ def fit_recording(
 
     _fq = _excited(plan)
 
+    def spectra(parts, x):
+        """The averaged line spectra of x (model input) and y on each part, with its band."""
+        return [
+            (
+                joint.periodic_spectra(
+                    x, y, *_period_info(plan, nm, wh), f_max=hi, fs=fs, lines=_fq(nm)
+                ),
+                lo,
+                hi,
+            )
+            for nm, wh, lo, hi in parts
+        ]
+
     # 1. a start: the linear part from u (biased by the minor loops), creep pairs by order
     lin0 = lin(u, None)
     if pairs is None:
@@ -682,30 +741,8 @@ def fit_recording(
         # G_f with Γ̂ fixed: both periodic experiments, through Γ̂ and the creep
         x = joint.creep_filter(gamma(H), *creep_zp, fs)
         # the operating record to its band's top, the small-signal multisine above it
-        specs = [
-            (
-                joint.periodic_spectra(
-                    x, y, *_period_info(plan, nm, wh), f_max=6e3, fs=fs, lines=_fq(nm)
-                ),
-                *b,
-            )
-            for nm, wh, b in (
-                ("operating", "fit", (0, _SPLIT_HZ)),
-                ("multisine", "fit", (_SPLIT_HZ, 6e3)),
-            )
-        ]
-        vspecs = [
-            (
-                joint.periodic_spectra(
-                    x, y, *_period_info(plan, nm, wh), f_max=6e3, fs=fs, lines=_fq(nm)
-                ),
-                *b,
-            )
-            for nm, wh, b in (
-                ("operating_check", "fit", (0, _SPLIT_HZ)),
-                ("multisine", "validate", (_SPLIT_HZ, 6e3)),
-            )
-        ]
+        specs = spectra(_FIT_PARTS, x)
+        vspecs = spectra(_VAL_PARTS, x)
         paper = PMSModel.paper()
         starts = [
             {k: getattr(paper, k) for k in ("tau", "amp_wn", "amp_zeta", "mech_wn", "mech_zeta")}
@@ -761,18 +798,7 @@ def fit_recording(
     band = band_errors(y_model[seg], y[seg], fs)
     # W_m from the held-out lines (the operating check and the second multisine realisation)
     x = joint.creep_filter(gamma(H), *creep_zp, fs)
-    vspecs = [
-        (
-            joint.periodic_spectra(
-                x, y, *_period_info(plan, nm, wh), f_max=6e3, fs=fs, lines=_fq(nm)
-            ),
-            *b,
-        )
-        for nm, wh, b in (
-            ("operating_check", "fit", (0, _SPLIT_HZ)),
-            ("multisine", "validate", (_SPLIT_HZ, 6e3)),
-        )
-    ]
+    vspecs = spectra(_VAL_PARTS, x)
     fl, ec, sl = joint.relative_error_lines(vspecs, p, fs, f_hi=2500.0, complex_error=True)
     el = np.abs(ec)
     W, grid, env = joint.uncertainty_weight(
@@ -786,18 +812,7 @@ def fit_recording(
     pf = PreisachFit(H, float("nan"), float(best[0] / np.ptp(y[o_t : o_t + n_t])), best_lam, 0)
     pf = dataclasses.replace(pf, fit_error=err)
     # the linear fit's own error account: RMS relative error at the lines up to 1 kHz
-    fit_specs = [
-        (
-            joint.periodic_spectra(
-                x, y, *_period_info(plan, nm, wh), f_max=6e3, fs=fs, lines=_fq(nm)
-            ),
-            *b,
-        )
-        for nm, wh, b in (
-            ("operating", "fit", (0, _SPLIT_HZ)),
-            ("multisine", "fit", (_SPLIT_HZ, 6e3)),
-        )
-    ]
+    fit_specs = spectra(_FIT_PARTS, x)
     _, efit, _ = joint.relative_error_lines(fit_specs, p, fs, f_hi=1000.0)
     lin_final = dataclasses.replace(
         _as_linear_fit(p, lin0),

@@ -33,6 +33,7 @@ __all__ = [
     "check_range",
     "chirp",
     "creep_step",
+    "crest_factor",
     "decaying_levels",
     "forc_levels",
     "multisine",
@@ -384,6 +385,7 @@ def operating(
     seed: int = 10,
     tilt: float = 0.0,
     u_start: float | None = None,
+    crest: int = 0,
 ) -> Experiment:
     """Operating-kind input: a random-phase multisine riding on a slow triangle (a scan).
 
@@ -391,8 +393,10 @@ def operating(
     plus a multisine of peak ``amplitude`` V with about ``lines`` log-spaced lines between
     ``f_min`` and ``f_max`` on the odd multiples of 1 Hz (the triangle's harmonics are the
     odd multiples of ``f_triangle``: with the default 2 Hz they fall on even lines, so the two
-    never share a line), random phases (``seed``), line amplitudes ∝ (f/300 Hz)^tilt above 300 Hz.
-    Period 1 s; the signal moves from ``u_start`` (default ``u_min``, which wipes the
+    never share a line), random phases (``seed``), line amplitudes ∝ (f/300 Hz)^tilt above 300 Hz;
+    ``crest`` > 0 iterations of clipping and restoring the line amplitudes (the phases change)
+    lower the multisine's crest factor (peak/RMS) from ≈ 3.9 to ≈ 2.8, so that the same peak
+    puts about 1.4× the amplitude on every line. Period 1 s; the signal moves from ``u_start`` (default ``u_min``, which wipes the
     memory) to the start, then plays ``periods + 1`` periods, the first a transient. ``fit``
     and ``validate`` both cover the steady periods (play another ``seed`` to hold out).
     """
@@ -415,7 +419,7 @@ def operating(
     t = np.arange(n_per) / fs
     phase = np.random.default_rng(seed).uniform(0.0, 2.0 * np.pi, k.size)
     amp = np.maximum(1.0, k / 300.0) ** tilt
-    x = (amp * np.cos(2.0 * np.pi * np.outer(t, k) + phase)).sum(axis=1)
+    x = _low_crest(amp, k, phase, n_per, int(crest))
     x *= amplitude / np.max(np.abs(x))
     # triangle starting at its bottom: −1 at t = 0, +1 at half a triangle period
     ph = (t * f_triangle) % 1.0
@@ -433,6 +437,34 @@ def operating(
         validate=slice(a, u.size),
         info={"period": 1.0, "freqs": k.astype(float), "periods": periods, "start": a},
     )
+
+
+def crest_factor(x: np.ndarray) -> float:
+    """Peak over RMS of x about its mean."""
+    x = np.asarray(x, float) - np.mean(x)
+    return float(np.max(np.abs(x)) / np.sqrt(np.mean(x**2)))
+
+
+def _low_crest(amp, k, phase, n_per: int, iterations: int) -> np.ndarray:
+    """One period (n_per samples) of Σ amp_i cos(2π k_i t + φ_i) over a 1 s period (k_i whole
+    Hz); with ``iterations`` > 0 the phases are changed by clipping at 1.6 × the RMS and
+    projecting back onto the line amplitudes (Van der Ouderaa, Schoukens & Renneboog, 1988),
+    keeping the lowest crest factor met (2.8 from 3.9 for 300 log-spaced lines to 6 kHz)."""
+    k = np.asarray(k, int)
+    spec = np.zeros(n_per // 2 + 1, complex)
+    spec[k] = amp * np.exp(1j * phase)
+    x = np.fft.irfft(spec, n_per)
+    best, best_cf = x, crest_factor(x)
+    for _ in range(iterations):
+        level = 1.6 * np.sqrt(np.mean(x**2))
+        X = np.fft.rfft(np.clip(x, -level, level))
+        spec = np.zeros_like(spec)
+        spec[k] = amp * np.exp(1j * np.angle(X[k]))
+        x = np.fft.irfft(spec, n_per)
+        cf = crest_factor(x)
+        if cf < best_cf:
+            best, best_cf = x, cf
+    return best
 
 
 def stretched(e: Experiment, factor: int, *, name: str | None = None) -> Experiment:
