@@ -174,3 +174,62 @@ def test_low_crest_multisine_keeps_its_lines():
     other = np.ones(B.size, bool)
     other[k] = False
     assert B[other].max() < 1e-9 * B[k].max()
+
+
+def _mode_ratio(f, w_hz, zeta):
+    r = f / w_hz
+    return -np.log(np.abs(1 - r**2 + 2j * zeta * r))
+
+
+def test_ratio_peaks_find_a_light_mode_over_a_trend_and_measure_its_height():
+    """A 4.2 kHz mode of ζ 0.015 on a sloping misfit with line noise of 1/SNR: the peak finder
+    puts it first, its height is log(1/2ζ) less the level beside it; without the mode no
+    candidate passes the rule a kept mode must (10 % and 4 standard errors high)."""
+    rng = np.random.default_rng(3)
+    f = np.unique(np.round(np.geomspace(1000.0, 6000.0, 180)))
+    snr = np.where(f < 3000, 200.0, 8.0)
+    trend = 0.4 * np.log(f / 1000.0)
+    noise = rng.standard_normal(f.size) / snr
+    ratio = trend + _mode_ratio(f, 4200.0, 0.015) + noise
+    peaks = joint._ratio_peaks(f, ratio, snr, 900.0, ())
+    # within a line (1 %) or two: the 3-point median may move the top by a line; it is a start
+    assert peaks and peaks[0][0] == pytest.approx(4200.0, rel=0.025)
+    h, se = joint._peak_height(f, ratio, snr, 4200.0, 0.015, ())
+    # measured 2.40 ± 0.19: log(1/2ζ) = 3.5 at the top, less over the half-power band and
+    # less the mode's own skirt 10-30 % away (which also makes the scatter there, the error)
+    assert 2.0 < h < 3.5 and se < 0.25
+    assert h > max(joint._PEAK_MIN, joint._PEAK_SE * se)  # the rule a kept mode must pass
+    flat = trend + noise
+    for fp, _ in joint._ratio_peaks(f, flat, snr, 900.0, ()):
+        h, se = joint._peak_height(f, flat, snr, fp, 0.02, ())
+        assert h < max(joint._PEAK_MIN, joint._PEAK_SE * se)
+
+
+@pytest.mark.parametrize("which", ["two_modes_disturbed", 100])
+def test_fit_fast_finds_two_modes_from_a_start_without_them(which):
+    """Lines as the high-frequency record gives them (X 0.5 µm, the noise of 100 periods,
+    1.8e-5 µm): from a start 8 % off without modes and without the delay, both modes and the
+    delay are found. two_modes_disturbed: the 4.2 kHz mode stands only 2-7× above the noise.
+    Held-out seed 100 (modes at 1.6 and 2.4 kHz): the delay grid without modes ends at 7.3
+    samples, and the search that took the largest |log Y/(Ĝ X)| went to the misfit above the
+    modes (3.1 kHz) and found none (the bench's noise seed 2: G 49 % off); the peaks of the
+    ratio, each pinned while the rest settles, find both."""
+    st = (benches.named()[which] if isinstance(which, str) else benches.draw(which)).stage
+    true = _params(st)
+    rng = np.random.default_rng(5)
+    f = np.unique(np.r_[np.arange(5, 300, 2), np.round(np.geomspace(300, 6000, 300))])
+    X = 0.5 * np.exp(2j * np.pi * rng.uniform(size=f.size))
+    s = np.full(f.size, 1.8e-5)
+
+    def spectra():
+        noise = s / np.sqrt(2) * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size))
+        Y = joint.fast_response(true, f, FS) * X + noise
+        return [(joint.PeriodicSpectra(f, X, Y, s, 100, 20000, 0), 0.0, 7000.0)]
+
+    start = {k: 1.08 * v for k, v in true.items() if k not in ("modes", "delay")}
+    ff, why = joint.fit_fast(spectra(), spectra(), FS, start)
+    got = sorted(ff.modes)
+    assert len(got) == 2, why
+    for (w, z), (wt, zt) in zip(got, sorted(st.extra_modes)):
+        assert w == pytest.approx(wt, rel=0.003)  # measured within 0.1 %
+    assert ff.delay * FS == pytest.approx(st.delay * FS, abs=0.05)

@@ -281,7 +281,9 @@ def fit_fast(
         e = (fast_response(p, ff, fs) * XX - YY) * ww
         return np.r_[e.real, e.imag]
 
-    def solve(p0, nm):
+    def solve(p0, nm, pin=False):
+        """Least squares from p0 with nm modes; ``pin``: the last mode's frequency held
+        within ±2 % of its start (the rest settles around a candidate before it is freed)."""
         v0 = _pack(p0, fs)
         lb = np.full(v0.size, -np.inf)
         ub = np.full(v0.size, np.inf)
@@ -300,6 +302,10 @@ def fit_fast(
             lb[5 + 2 * i], ub[5 + 2 * i] = np.log(2 * np.pi * 200), np.log(w_top)
             v0[5 + 2 * i] = np.clip(v0[5 + 2 * i], lb[5 + 2 * i] + 1e-9, ub[5 + 2 * i] - 1e-9)
             v0[6 + 2 * i] = np.clip(v0[6 + 2 * i], lb[6 + 2 * i] + 1e-9, ub[6 + 2 * i] - 1e-9)
+        if pin and nm:
+            j = 5 + 2 * (nm - 1)
+            lb[j], ub[j] = max(lb[j], v0[j] - 0.02), min(ub[j], v0[j] + 0.02)
+            v0[j] = np.clip(v0[j], lb[j] + 1e-9, ub[j] - 1e-9)
         sol = scipy.optimize.least_squares(
             resid_of, v0, bounds=(lb, ub), args=(nm, f, Xc, Y, w), method="trf", x_scale=1.0
         )
@@ -334,29 +340,39 @@ def fit_fast(
         f"cost {c:.3g}"
     )
     fits = [(p, c, vc)]
+    snr = np.abs(Y) / np.maximum(s, 1e-300)
     for m in range(1, max_modes + 1):
         prev = fits[-1][0]
-        # The new mode where the previous model misses most above the mechanics (the ratio of
-        # data to model, smoothed over a few lines, peaks at a lightly damped mode).
-        hm = fast_response(prev, f, fs) * Xc
-        ratio = np.abs(Y / hm)
-        hi = f > 1.2 * prev["mech_wn"] / (2 * np.pi)
-        for w_, _ in prev["modes"]:
-            hi &= np.abs(f / (w_ / (2 * np.pi)) - 1) > 0.25
-        if hi.sum() < 3:
+        # Candidates where the data stand above the previous model in a peak (a lightly damped
+        # mode): peaks of log|Y / (Ĝ X)| over its broad trend, above the mechanics and away
+        # from the modes already there; each is fitted and the best fit kept
+        ratio = np.log(np.abs(Y / (fast_response(prev, f, fs) * Xc)))
+        peaks = _ratio_peaks(f, ratio, snr, 1.2 * prev["mech_wn"] / (2 * np.pi), prev["modes"])
+        if not peaks:
+            why.append(f"mode {m}: no peak in |Y/(Ĝ X)| above the mechanics; none added")
             break
-        fi = f[hi]
-        order = np.argsort(fi)
-        fi, ri = fi[order], np.log(ratio[hi][order])
-        ri = scipy.signal.medfilt(ri, 5) if ri.size >= 5 else ri
-        k = int(np.argmax(np.abs(ri)))
         cands = []
-        for zeta0 in (0.02, 0.05):
-            trial = dict(prev, modes=(*prev["modes"], (2 * np.pi * fi[k], zeta0)))
-            cands.append(solve(trial, m))
-        cand = min(cands, key=lambda t: t[1])
+        for f_pk, _ in peaks[:_PEAK_TRIES]:
+            for zeta0 in (0.02, 0.05):
+                trial = dict(prev, modes=(*prev["modes"], (2 * np.pi * f_pk, zeta0)))
+                try:
+                    # pinned to its peak first, so that the base parameters (and a delay that
+                    # took up the missing mode's phase) settle around it, then free
+                    got = solve(solve(trial, m, pin=True)[0], m)
+                except (ValueError, np.linalg.LinAlgError):
+                    continue
+                # a candidate that left its peak (e.g. for a mode already there) ranks last
+                stayed = abs(got[0]["modes"][-1][0] / (2 * np.pi * f_pk) - 1) < 0.05
+                cands.append((not stayed, got[1], got))
+        if not cands:
+            break
+        cand = min(cands, key=lambda t: t[:2])[2]
         gain = 1.0 - cand[2] / fits[-1][2]
-        if gain > 0.1 and cand[1] < fits[-1][1]:
+        fm = cand[0]["modes"][-1]
+        f_m = fm[0] / (2 * np.pi)
+        # the fitted mode must stand on a peak of the data over the previous model, there
+        prom, se = _peak_height(f, ratio, snr, f_m, fm[1], prev["modes"])
+        if gain > 0.1 and cand[1] < fits[-1][1] and prom >= max(_PEAK_MIN, _PEAK_SE * se):
             # the delay grid again with the mode in place: without it the delay took up the
             # mode's phase (two_modes_disturbed: 4.2 samples for 1.5) and stays in that valley
             for d in np.arange(0.0, 4.01, 0.5):
@@ -369,18 +385,79 @@ def fit_fast(
             fits.append(cand)
             fm = cand[0]["modes"][-1]
             why.append(
-                f"mode {m}: {fm[0] / (2 * np.pi):.1f} Hz, zeta {fm[1]:.4f} kept: held-out "
-                f"cost {fits[-2][2]:.3g} → {cand[2]:.3g} (−{100 * gain:.0f} %, > 10 %)"
+                f"mode {m}: {fm[0] / (2 * np.pi):.1f} Hz, zeta {fm[1]:.4f} kept: a peak of "
+                f"{100 * np.expm1(prom):.0f} % in |Y/(Ĝ X)| there, held-out cost "
+                f"{fits[-2][2]:.3g} → {cand[2]:.3g} (−{100 * gain:.0f} %, > 10 %)"
             )
         else:
-            fm = cand[0]["modes"][-1]
             why.append(
-                f"mode {m} not kept (tried {fm[0] / (2 * np.pi):.0f} Hz): held-out cost "
-                f"{fits[-1][2]:.3g} → {cand[2]:.3g} (needs −10 %)"
+                f"mode {m} not kept (best of peaks at "
+                + ", ".join(f"{fp:.0f}" for fp, _ in peaks[:_PEAK_TRIES])
+                + f" Hz: {f_m:.0f} Hz, a peak of {100 * np.expm1(prom):.0f} ± "
+                f"{100 * se:.0f} % there, needs {100 * np.expm1(_PEAK_MIN):.0f} % and {_PEAK_SE:g} "
+                f"standard errors): held-out cost {fits[-1][2]:.3g} → {cand[2]:.3g} (needs −10 %)"
             )
             break
     p, c, vc = fits[-1]
     return FastFit(p, c, vc, int(f.size)), why
+
+
+#: Mode candidates tried per round (the highest peaks), and the least peak a kept mode must
+#: stand on: |Y/(Ĝ X)| 10 % above its level 10-30 % away in frequency.
+_PEAK_TRIES = 3
+_PEAK_MIN = float(np.log(1.1))
+#: ... and this many standard errors of its height.
+_PEAK_SE = 4.0
+
+
+def _peak_height(f, ratio, snr, f_m: float, zeta: float, modes):
+    """(height, standard error) of the log ratio data / model at a mode of f_m Hz, ζ: its
+    mean over the lines within the half-power band (±max(1.5 ζ, 1.2 %)), weighted by SNR²
+    (1/SNR is the noise of a line's log ratio), less its median 10-30 % away (lines within
+    10 % of the other ``modes`` left out). The standard error is the larger of the noise's and
+    the line-to-line scatter's 10-30 % away (a robust σ of neighbours' differences, 1.4826 ×
+    their MAD / √2, over √lines): lines scatter more than their noise where Γ̂'s error at
+    each line adds to it, while a skirt or another mode there is smooth and does not count."""
+    d = np.abs(f / f_m - 1)
+    near = d < max(1.5 * zeta, 0.012)
+    ring = (d > 0.1) & (d < 0.3)
+    for w, _ in modes:
+        ring &= np.abs(f / (w / (2 * np.pi)) - 1) > 0.1
+    if not near.any() or ring.sum() < 3:
+        return 0.0, np.inf
+    wt = snr[near] ** 2
+    level = np.median(ratio[ring])
+    h = float(np.sum(wt * ratio[near]) / np.sum(wt) - level)
+    # line-to-line scatter (differences of neighbours: blind to skirts and other modes)
+    dr = np.diff(ratio[ring][np.argsort(f[ring])])
+    spread = 1.4826 * np.median(np.abs(dr - np.median(dr))) / np.sqrt(2 * near.sum())
+    return h, float(max(1.0 / np.sqrt(np.sum(wt)), spread))
+
+
+def _ratio_peaks(f, ratio, snr, f_lo: float, modes, snr_min: float = 3.0):
+    """Peaks of the log ratio data / model over its trend: [(f Hz, height)], highest first.
+
+    Lines above ``f_lo`` Hz, with |Y| ≥ ``snr_min`` × its noise, further than 10 % from a mode
+    already in ``modes`` ((ω, ζ) pairs), sorted by frequency; a 3-point median against stray
+    lines (a mode of ζ 0.015 spans three 1 % lines); the trend is the running median over ±30 % in frequency, which a mode of ζ ≤ 0.05
+    (half-power width ±5 %) stands above."""
+    sel = (f > f_lo) & (snr >= snr_min)
+    for w, _ in modes:
+        sel &= np.abs(f / (w / (2 * np.pi)) - 1) > 0.1
+    if sel.sum() < 7:
+        return []
+    o = np.argsort(f[sel])
+    fi, ri = f[sel][o], ratio[sel][o]
+    ri = scipy.signal.medfilt(ri, 3)
+    lf = np.log(fi)
+    trend = np.array([np.median(ri[np.abs(lf - v) < np.log(1.3)]) for v in lf])
+    d = ri - trend
+    idx, _ = scipy.signal.find_peaks(d, prominence=0.02)
+    if idx.size == 0:
+        return []
+    h = d[idx]
+    order = np.argsort(h)[::-1]
+    return [(float(fi[idx[i]]), float(h[i])) for i in order if h[i] > 0]
 
 
 def _creep_resp(creep, f):
