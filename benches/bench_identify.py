@@ -18,7 +18,8 @@ LVDT noise included), identifies, and scores the model against the member's *tru
   disturbance-free, from rest: the error's part above 50 Hz over y's RMS there, and the whole
   signal's NRMSE over its span (steady periods);
 * W_m: "ok" if |W_m| ≥ the true relative error at every frequency to 2 kHz and ≤ 3× it
-  where that exceeds 1 %; else what fails (max under-bound ratio, max looseness);
+  where that exceeds 1 %; else what fails (max under-bound ratio u, max looseness l, 0 where
+  the error stays under 1 %); "W/e" the median of |W_m| over the true error, 10 Hz - 2 kHz;
 * compute time of the fit (s), and the row's wall time (the bench's simulation included).
 """
 
@@ -73,6 +74,9 @@ def score(bench, ident) -> dict:
     big = true_err > 0.01
     loose = float(np.max(wm[big] / true_err[big])) if big.any() else 0.0
     out["wm"] = (under <= 1.0 and loose <= 3.0, under, loose)
+    # how far above the error W_m sits where the error is small too (10 Hz - 2 kHz)
+    mid = f2 >= 10.0
+    out["wm_median"] = float(np.median(wm[mid] / true_err[mid]))
     out["time"] = ident.compute_time
     return out
 
@@ -90,7 +94,7 @@ def main(argv=None) -> int:
     members += [(f"seed {s}", benches.draw(s)) for s in a.seeds]
     hdr = (
         f"{'member':22s} {'noise':>5s} {'delay':>7s} {'modes t/f: err %':>22s} {'G %':>6s} "
-        f"{'>50Hz %':>8s} {'NRMSE %':>8s} {'W_m':>22s} {'fit s':>7s} {'wall s':>6s}"
+        f"{'>50Hz %':>8s} {'NRMSE %':>8s} {'W_m':>22s} {'W/e':>5s} {'fit s':>7s} {'wall s':>6s}"
     )
     print(hdr)
     print("-" * len(hdr))
@@ -116,7 +120,7 @@ def main(argv=None) -> int:
             ws = ("ok" if ok else "FAIL") + f" u{under:.2f} l{loose:.1f}"
             print(
                 f"{nm:22s} {ns:5d} {r['delay']:+7.3f} {ms:>22s} {r['G']:6.2f} "
-                f"{r['high']:8.2f} {r['nrmse']:8.3f} {ws:>22s} {r['time']:7.1f} "
+                f"{r['high']:8.2f} {r['nrmse']:8.3f} {ws:>22s} {r['wm_median']:5.1f} {r['time']:7.1f} "
                 f"{time.perf_counter() - t0:6.1f}",
                 flush=True,
             )

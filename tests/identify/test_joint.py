@@ -233,3 +233,50 @@ def test_fit_fast_finds_two_modes_from_a_start_without_them(which):
     for (w, z), (wt, zt) in zip(got, sorted(st.extra_modes)):
         assert w == pytest.approx(wt, rel=0.003)  # measured within 0.1 %
     assert ff.delay * FS == pytest.approx(st.delay * FS, abs=0.05)
+
+
+def _w_m_case(seed=0):
+    rng = np.random.default_rng(seed)
+    f = np.geomspace(300.0, 2000.0, 200)
+    mu = 0.002 * np.exp(0.3j)
+    tau = 0.005  # Γ̂'s error at each line: a scatter well above most lines' noise
+    sig = np.where(np.arange(f.size) % 10 == 0, 1e-4, 3e-3)
+
+    def cn(n):
+        return (rng.standard_normal(n) + 1j * rng.standard_normal(n)) / np.sqrt(2)
+
+    e = mu + tau * cn(f.size) + sig * cn(f.size)
+    return f, e, sig, mu, tau
+
+
+def test_random_effects_mean_weighs_lines_by_noise_plus_scatter():
+    f, e, sig, mu, tau = _w_m_case()
+    m, se = joint._random_effects_mean(e, sig)
+    # nearly equal weights: the standard error of a mean of 200 lines of scatter √(τ² + σ²)
+    assert se == pytest.approx(np.sqrt(tau**2 + np.mean(sig**2)) / np.sqrt(f.size), rel=0.2)
+    assert abs(m - mu) < 3 * se
+    # no scatter beyond the noise (here half of σ): the 1/σ² mean and its standard error
+    e0 = mu + 0.5 * sig * (e - np.mean(e)) / np.abs(e - np.mean(e))
+    m0, se0 = joint._random_effects_mean(e0, sig)
+    w = 1 / sig**2
+    assert m0 == pytest.approx(np.sum(w * e0) / np.sum(w), rel=1e-9)
+    assert se0 == pytest.approx(1 / np.sqrt(np.sum(w)), rel=1e-9)
+
+
+def test_w_m_envelope_is_not_one_quiet_line_where_the_scatter_dominates():
+    """Every 10th line has 30× less noise than the rest, all share a scatter of 0.5 %: with
+    1/σ² weights those few lines take each window (about six effective lines): the envelope
+    reached 1.5 × (|μ| + 9-10 τ/√lines) on four seeds; weighted by noise plus scatter, at most
+    1.5 × (|μ| + 4.0 τ/√lines)."""
+    f, e, sig, mu, tau = _w_m_case()
+    W, grid, env = joint.uncertainty_weight(
+        f, e, sig, f_max=2000.0, margin=1.5, window=1.3, grid_top=1.0, min_lines=15
+    )
+    inner = (grid > 400) & (grid < 1500)  # full windows
+    n_win = np.array([np.sum(np.abs(np.log(f / g)) < np.log(1.3)) for g in grid[inner]])
+    bound = 1.5 * (abs(mu) + 5 * tau / np.sqrt(n_win))
+    assert np.all(env[inner] >= 1.5 * abs(mu) * 0.7)
+    assert np.all(env[inner] < bound)
+    mag = np.abs(np.array([complex(W(2j * np.pi * v)) for v in grid]))
+    assert np.all(mag >= env * (1 - 1e-9))
+    assert np.all(np.real(W.poles()) < 0) and np.all(np.real(W.zeros()) < 0)

@@ -494,9 +494,11 @@ def uncertainty_weight(
     window: float = 1.15,
     spread: float = 2.0,
     grid_top: float = 1.25,
+    min_lines: int = 3,
 ) -> tuple[control.TransferFunction, np.ndarray, np.ndarray]:
     """A stable minimum-phase W_m(s) with |W_m(jω)| ≥ margin × the envelope of the relative
-    error over log-frequency windows of ±(``window`` − 1), never below ``floor``, on a grid to
+    error over log-frequency windows of ±(``window`` − 1) (widened to the nearest
+    ``min_lines`` lines where it holds fewer), never below ``floor``, on a grid to
     ``grid_top`` × ``f_max``. A real ``e`` (magnitudes): the envelope is the RMS with the noise
     removed, √max(e² − σ², 0). A complex ``e`` (Y/(Ĝ X) − 1 itself): the error of a smooth G
     is the complex mean over the window (Γ̂'s error at each line and the noise scatter about
@@ -514,19 +516,14 @@ def uncertainty_weight(
     env = np.empty(grid.size)
     for i, g in enumerate(grid):
         sel = np.abs(np.log(f / g)) < np.log(window)
-        if sel.sum() < 3:
-            sel = np.argsort(np.abs(np.log(f / g)))[:3]
+        if sel.sum() < min_lines:  # the nearest lines in log-frequency (a wider window)
+            sel = np.argsort(np.abs(np.log(f / g)))[: min(min_lines, f.size)]
         if np.iscomplexobj(e):
             # G's error is smooth in frequency, the rest (Γ̂'s error at each line, noise) is
             # not: the complex mean over the window estimates it, plus `spread` standard
-            # errors of that mean (from the scatter of the lines about it)
-            es = e[sel]
-            w = 1.0 / np.maximum(sig[sel], 1e-12) ** 2
-            w = w / w.sum()
-            m = np.sum(w * es)
-            scatter = np.sqrt(np.sum(w * np.abs(es - m) ** 2))
-            n_eff = 1.0 / np.sum(w**2)
-            env[i] = np.abs(m) + spread * scatter / np.sqrt(max(n_eff - 1.0, 1.0))
+            # errors of that mean
+            m, se = _random_effects_mean(e[sel], sig[sel])
+            env[i] = np.abs(m) + spread * se
         else:
             e2 = np.maximum(np.abs(e[sel]) ** 2 - sig[sel] ** 2, 0.0)
             env[i] = np.sqrt(np.mean(e2))
@@ -540,9 +537,34 @@ def uncertainty_weight(
     return W, grid, env
 
 
+def _random_effects_mean(e, sig):
+    """(mean, its standard error) of complex values e_i = μ + ε_i + η_i: the noise ε_i of
+    standard deviation σ_i (known) and a scatter η_i of unknown variance τ² (Γ̂'s error at
+    each line, as large as the noise or larger). τ² by DerSimonian and Laird's moment estimate
+    from the 1/σ² weighted fit, then weights 1/(σ² + τ²): with the noise alone (τ = 0) the
+    1/σ² mean; with a scatter above the noise, nearly equal weights, so that a line of tiny σ
+    does not take the whole window (as 1/σ² weights do, which leaves one effective line)."""
+    e = np.asarray(e, complex)
+    s2 = np.maximum(np.asarray(sig, float), 1e-12) ** 2
+    w0 = 1.0 / s2
+    m0 = np.sum(w0 * e) / np.sum(w0)
+    k = e.size
+    tau2 = 0.0
+    if k > 1:
+        q = float(np.sum(w0 * np.abs(e - m0) ** 2))
+        denom = float(np.sum(w0) - np.sum(w0**2) / np.sum(w0))
+        tau2 = max(0.0, (q - (k - 1)) / denom) if denom > 0 else 0.0
+    w = 1.0 / (s2 + tau2)
+    return complex(np.sum(w * e) / np.sum(w)), float(1.0 / np.sqrt(np.sum(w)))
+
+
 def _fit_magnitude(grid, target) -> control.TransferFunction:
-    """Biproper stable minimum-phase rational of order ≤ 3 fitted to |target| in log-log."""
-    lg = np.log(grid)
+    """Biproper stable minimum-phase rational of order ≤ 3 fitted to |target| in log-log.
+
+    Each order from several starts (first-order pairs all lags, all leads, or alternating:
+    an envelope that dips in the middle needs a lag then a lead); the fit kept is the one
+    whose mean log-excess over the target is least once it is scaled to bound the target
+    everywhere (what W_m's tightness is), plus 0.01 per order."""
     lt = np.log(target)
     w = 2 * np.pi * grid
 
@@ -557,21 +579,31 @@ def _fit_magnitude(grid, target) -> control.TransferFunction:
 
     best = None
     for order in (1, 2, 3):
-        v0 = np.r_[
-            lt[0],
-            np.log(2 * np.pi * np.geomspace(grid[0] * 3, grid[-1] / 2, order)),
-            np.log(2 * np.pi * np.geomspace(grid[0] * 6, grid[-1], order)),
-        ]
+        lo = 2 * np.pi * np.geomspace(grid[0] * 3, grid[-1] / 2, order)
+        hi = 2 * lo
+        starts = [(lo, hi), (hi, lo)]  # lags, leads
+        if order > 1:
+            lag = np.arange(order) % 2 == 0
+            starts += [(np.where(lag, lo, hi), np.where(lag, hi, lo))]
+            starts += [(np.where(lag, hi, lo), np.where(lag, lo, hi))]
 
         def res(v, order=order):
             r = np.log(mag(v, order)) - lt
             # an upper envelope: being under costs 4× as much as being over
             return np.where(r < 0, 2.0 * r, r)
 
-        sol = scipy.optimize.least_squares(res, v0, method="lm", max_nfev=2000)
-        c = float(np.mean(sol.fun**2)) * (1 + 0.05 * order)
-        if best is None or c < best[0]:
-            best = (c, sol.x, order)
+        # corners within 30× of the grid's ends, the gain within e^±10 of the target's
+        lb = np.r_[lt.min() - 10.0, np.full(2 * order, np.log(2 * np.pi * grid[0] / 30))]
+        ub = np.r_[lt.max() + 10.0, np.full(2 * order, np.log(2 * np.pi * grid[-1] * 30))]
+        for zs0, ps0 in starts:
+            v0 = np.clip(np.r_[lt[0], np.log(zs0), np.log(ps0)], lb + 1e-9, ub - 1e-9)
+            sol = scipy.optimize.least_squares(
+                res, v0, bounds=(lb, ub), method="trf", max_nfev=2000
+            )
+            excess = np.log(mag(sol.x, order)) - lt
+            c = float(np.mean(excess - excess.min())) + 0.01 * order
+            if best is None or c < best[0]:
+                best = (c, sol.x, order)
     _, v, order = best
     k = np.exp(v[0])
     zs = np.exp(v[1 : 1 + order])
@@ -581,5 +613,4 @@ def _fit_magnitude(grid, target) -> control.TransferFunction:
     for z, p in zip(zs, ps):
         num = np.polymul(num, [1.0 / z, 1.0])
         den = np.polymul(den, [1.0 / p, 1.0])
-    del lg
     return control.tf(k * num, den)

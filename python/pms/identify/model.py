@@ -107,6 +107,11 @@ SLOW_FACTOR = 20
 _CREEP_SLACK = 1.05
 _FAST_ROWS = False
 _WM_MARGIN = 1.5
+#: W_m's windows hold this many held-out lines at least: below ~30 Hz a ±30 % window holds one
+#: to three odd-Hz lines, whose complex mean is Γ̂'s error at each (its intermodulation of the
+#: triangle and the multisine), not G's, which is smooth there (paper_like: 4.6 % at 10 Hz
+#: for a true 0.013 %)
+_WM_LINES = 15
 #: The operating records' lines up to here, the small-signal multisine's above (its lines
 #: stand higher above the noise where |G| falls).
 _SPLIT_HZ = 1000.0  # Γ̂ also on the fast operating record deconvolved by Ĝ
@@ -802,11 +807,12 @@ def fit_recording(
     fl, ec, sl = joint.relative_error_lines(vspecs, p, fs, f_hi=2500.0, complex_error=True)
     el = np.abs(ec)
     W, grid, env = joint.uncertainty_weight(
-        fl, ec, sl, margin=_WM_MARGIN, window=1.3, spread=2.0, grid_top=1.0
+        fl, ec, sl, margin=_WM_MARGIN, window=1.3, spread=2.0, grid_top=1.0, min_lines=_WM_LINES
     )
     reasons.append(
-        f"W_m: {_WM_MARGIN:g} × (|complex mean| + 2 standard errors) over ±30 % in frequency of "
-        "the held-out relative error Y/(Ĝ X̂) − 1, ≥ 0.2 %, fitted by a stable minimum-phase "
+        f"W_m: {_WM_MARGIN:g} × (|complex mean| + 2 standard errors) over ±30 % in frequency "
+        f"(≥ {_WM_LINES} lines) of the held-out relative error Y/(Ĝ X̂) − 1, ≥ 0.2 %, fitted "
+        "by a stable minimum-phase "
         f"lead/lag of order {len(W.den[0][0]) - 1} and scaled to bound every grid point to 2 kHz"
     )
     pf = PreisachFit(H, float("nan"), float(best[0] / np.ptp(y[o_t : o_t + n_t])), best_lam, 0)
