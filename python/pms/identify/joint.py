@@ -495,11 +495,12 @@ def uncertainty_weight(
     spread: float = 2.0,
     grid_top: float = 1.25,
     min_lines: int = 3,
+    points: int = 30,
 ) -> tuple[control.TransferFunction, np.ndarray, np.ndarray]:
     """A stable minimum-phase W_m(s) with |W_m(jω)| ≥ margin × the envelope of the relative
     error over log-frequency windows of ±(``window`` − 1) (widened to the nearest
-    ``min_lines`` lines where it holds fewer), never below ``floor``, on a grid to
-    ``grid_top`` × ``f_max``. A real ``e`` (magnitudes): the envelope is the RMS with the noise
+    ``min_lines`` lines where it holds fewer), never below ``floor``, on a grid of ``points``
+    log-spaced frequencies to ``grid_top`` × ``f_max``. A real ``e`` (magnitudes): the envelope is the RMS with the noise
     removed, √max(e² − σ², 0). A complex ``e`` (Y/(Ĝ X) − 1 itself): the error of a smooth G
     is the complex mean over the window (Γ̂'s error at each line and the noise scatter about
     it), so the envelope is |mean| + ``spread`` standard errors of the mean (lines weighted
@@ -512,7 +513,7 @@ def uncertainty_weight(
     f = np.asarray(f, float)
     e = np.asarray(e)
     sig = np.asarray(sig, float)
-    grid = np.geomspace(max(1.0, f.min()), f_max * grid_top, 30)
+    grid = np.geomspace(max(1.0, f.min()), f_max * grid_top, points)
     env = np.empty(grid.size)
     for i, g in enumerate(grid):
         sel = np.abs(np.log(f / g)) < np.log(window)

@@ -112,6 +112,11 @@ _WM_MARGIN = 1.5
 #: triangle and the multisine), not G's, which is smooth there (paper_like: 4.6 % at 10 Hz
 #: for a true 0.013 %)
 _WM_LINES = 15
+#: ... over ±15 % in frequency (on 60 points to 2 kHz): where the high-frequency record's lines
+#: are 1 % apart a window still holds 30, and the error's bump at a misfit resonance (±8 % wide
+#: for the mechanics' ζ 0.08) is not averaged away (±30 %: held-out seed 100, noise seed 1,
+#: W_m 0.28 % at 920 Hz under a true 0.30 %)
+_WM_WINDOW = 1.15
 #: The operating records' lines up to here, the small-signal multisine's above (its lines
 #: stand higher above the noise where |G| falls).
 _SPLIT_HZ = 1000.0  # Γ̂ also on the fast operating record deconvolved by Ĝ
@@ -807,10 +812,19 @@ def fit_recording(
     fl, ec, sl = joint.relative_error_lines(vspecs, p, fs, f_hi=2500.0, complex_error=True)
     el = np.abs(ec)
     W, grid, env = joint.uncertainty_weight(
-        fl, ec, sl, margin=_WM_MARGIN, window=1.3, spread=2.0, grid_top=1.0, min_lines=_WM_LINES
+        fl,
+        ec,
+        sl,
+        margin=_WM_MARGIN,
+        window=_WM_WINDOW,
+        spread=2.0,
+        grid_top=1.0,
+        min_lines=_WM_LINES,
+        points=60,
     )
     reasons.append(
-        f"W_m: {_WM_MARGIN:g} × (|complex mean| + 2 standard errors) over ±30 % in frequency "
+        f"W_m: {_WM_MARGIN:g} × (|complex mean| + 2 standard errors) over "
+        f"±{100 * (_WM_WINDOW - 1):.0f} % in frequency "
         f"(≥ {_WM_LINES} lines) of the held-out relative error Y/(Ĝ X̂) − 1, ≥ 0.2 %, fitted "
         "by a stable minimum-phase "
         f"lead/lag of order {len(W.den[0][0]) - 1} and scaled to bound every grid point to 2 kHz"
