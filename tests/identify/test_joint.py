@@ -115,16 +115,23 @@ def test_family_member_never_fails_and_reports(kind, which, noise_seed):
     r = bench_identify.score(b, ident)
     assert ident.compute_time < 300.0 and ident.plan.duration <= 600.0
     assert ident.W_m is not None and "why:" in ident.summary()
-    # Measured on this sweep (benches/bench_identify.py, 2026-12-15, after the 200-cell density
-    # basis and the slowed operating record): |delay error| ≤ 0.23 samples, G ≤ 2.2 % to 1 kHz,
-    # > 50 Hz ≤ 1.2 %, NRMSE ≤ 0.09 %, W_m under the true error by at most 1.06×
-    # (two_modes_disturbed, whose 4.2 kHz mode is below the noise). W_m's tightness (≤ 3×
-    # where the error exceeds 1 %) is NOT met on most members; these tolerances guard what holds.
-    assert abs(r["delay"]) < 0.3
-    assert r["G"] < 3.0
+    # Measured on this sweep (benches/bench_identify.py, 2026-12-15, with the high-frequency
+    # records, the modes started on the response's peaks and W_m from noise-plus-scatter
+    # weighted windows of ±15 %): |delay error| ≤ 0.005 samples, every mode found and none
+    # spurious, within 0.12 % (target 1 %), G ≤ 0.39 % to 1 kHz, > 50 Hz ≤ 1.20 %, NRMSE
+    # ≤ 0.086 %, W_m above the true error everywhere to 2 kHz (the error at most 0.69 of it)
+    # and, the true error staying under 1 %, never 3× loose where it exceeds 1 %. Before: the 4.2 kHz
+    # mode of two_modes_disturbed was not found (G 2.2 %, W_m 10.7× loose), held-out seed 100
+    # with noise seed 2 found no mode (G 49 %), W_m was 5-25× loose on 8 of 14 runs.
+    assert abs(r["delay"]) < 0.05
+    n_true, n_found, mode_errors = r["modes"]
+    assert n_found == n_true
+    assert all(abs(v) < 0.5 for v in mode_errors)
+    assert r["G"] < 0.8
     assert r["high"] < 1.6
     assert r["nrmse"] < 0.15
-    assert r["wm"][1] < 1.3
+    ok, under, _ = r["wm"]
+    assert ok and under < 0.95
 
 
 def test_one_member_fast_delay_mode_and_error_account():
@@ -136,10 +143,10 @@ def test_one_member_fast_delay_mode_and_error_account():
     plan = identification_plan(FS, u_min=b.u_min, u_max=b.u_max)
     ident = fit_recording(plan, b.simulate(plan.u, FS, seed=1), iterations=1)
     m = ident.model
-    assert abs(m.delay - b.stage.delay) * FS < 0.5  # full run: 0.03 samples
+    assert abs(m.delay - b.stage.delay) * FS < 0.5  # full run: 0.003 samples
     assert len(m.extra_modes) == 1
     assert m.extra_modes[0][0] == pytest.approx(b.stage.extra_modes[0][0], rel=0.01)
-    assert ident.operating.nrmse < 0.005  # full run: 0.06 %
+    assert ident.operating.nrmse < 0.005  # full run: 0.067 %
     assert ident.W_m_at([100.0, 1000.0]).min() > 0
     text = ident.summary()
     assert "extra modes" in text and "delay" in text and "W_m" in text
