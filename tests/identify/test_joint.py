@@ -115,16 +115,23 @@ def test_family_member_never_fails_and_reports(kind, which, noise_seed):
     r = bench_identify.score(b, ident)
     assert ident.compute_time < 300.0 and ident.plan.duration <= 600.0
     assert ident.W_m is not None and "why:" in ident.summary()
-    # Measured on this sweep (benches/bench_identify.py, 2026-12-15, after the 200-cell density
-    # basis and the slowed operating record): |delay error| ≤ 0.23 samples, G ≤ 2.2 % to 1 kHz,
-    # > 50 Hz ≤ 1.2 %, NRMSE ≤ 0.09 %, W_m under the true error by at most 1.06×
-    # (two_modes_disturbed, whose 4.2 kHz mode is below the noise). W_m's tightness (≤ 3×
-    # where the error exceeds 1 %) is NOT met on most members; these tolerances guard what holds.
-    assert abs(r["delay"]) < 0.3
-    assert r["G"] < 3.0
+    # Measured on this sweep (benches/bench_identify.py, 2026-12-15, with the high-frequency
+    # records, the modes started on the response's peaks and W_m from noise-plus-scatter
+    # weighted windows of ±15 %): |delay error| ≤ 0.005 samples, every mode found and none
+    # spurious, within 0.12 % (target 1 %), G ≤ 0.39 % to 1 kHz, > 50 Hz ≤ 1.20 %, NRMSE
+    # ≤ 0.086 %, W_m above the true error everywhere to 2 kHz (the error at most 0.69 of it)
+    # and, the true error staying under 1 %, never 3× loose where it exceeds 1 %. Before: the 4.2 kHz
+    # mode of two_modes_disturbed was not found (G 2.2 %, W_m 10.7× loose), held-out seed 100
+    # with noise seed 2 found no mode (G 49 %), W_m was 5-25× loose on 8 of 14 runs.
+    assert abs(r["delay"]) < 0.05
+    n_true, n_found, mode_errors = r["modes"]
+    assert n_found == n_true
+    assert all(abs(v) < 0.5 for v in mode_errors)
+    assert r["G"] < 0.8
     assert r["high"] < 1.6
     assert r["nrmse"] < 0.15
-    assert r["wm"][1] < 1.3
+    ok, under, _ = r["wm"]
+    assert ok and under < 0.95
 
 
 def test_one_member_fast_delay_mode_and_error_account():
@@ -136,10 +143,147 @@ def test_one_member_fast_delay_mode_and_error_account():
     plan = identification_plan(FS, u_min=b.u_min, u_max=b.u_max)
     ident = fit_recording(plan, b.simulate(plan.u, FS, seed=1), iterations=1)
     m = ident.model
-    assert abs(m.delay - b.stage.delay) * FS < 0.5  # full run: 0.03 samples
+    assert abs(m.delay - b.stage.delay) * FS < 0.5  # full run: 0.003 samples
     assert len(m.extra_modes) == 1
     assert m.extra_modes[0][0] == pytest.approx(b.stage.extra_modes[0][0], rel=0.01)
-    assert ident.operating.nrmse < 0.005  # full run: 0.06 %
+    assert ident.operating.nrmse < 0.005  # full run: 0.067 %
     assert ident.W_m_at([100.0, 1000.0]).min() > 0
     text = ident.summary()
     assert "extra modes" in text and "delay" in text and "W_m" in text
+
+
+def test_low_crest_multisine_keeps_its_lines():
+    """The high-frequency record's crest-factor reduction changes only the phases: the same
+    lines with the same amplitudes, nothing elsewhere, a lower peak for the same RMS."""
+    kw = {
+        "u_min": -20.0,
+        "u_max": 120.0,
+        "triangle": 0.0,
+        "amplitude": 30.0,
+        "f_min": 300.0,
+        "f_max": 6000.0,
+        "lines": 300,
+        "periods": 2,
+        "seed": 12,
+        "tilt": 1.0,
+    }
+    plain = signals.operating(FS, **kw)
+    low = signals.operating(FS, crest=100, **kw)
+    n = round(FS)
+    a, b = plain.u[plain.fit][:n], low.u[low.fit][:n]
+    assert np.allclose(a, plain.u[plain.fit][n : 2 * n])  # still periodic
+    assert np.allclose(b, low.u[low.fit][n : 2 * n])
+    assert signals.crest_factor(b) < 0.75 * signals.crest_factor(a)  # measured 2.78 against 3.93
+    assert np.max(np.abs(b - 50.0)) == pytest.approx(30.0)
+    A, B = np.abs(np.fft.rfft(a - a.mean())), np.abs(np.fft.rfft(b - b.mean()))
+    k = low.info["freqs"].astype(int)
+    np.testing.assert_allclose(B[k] / B[k].max(), A[k] / A[k].max(), rtol=1e-9)
+    other = np.ones(B.size, bool)
+    other[k] = False
+    assert B[other].max() < 1e-9 * B[k].max()
+
+
+def _mode_ratio(f, w_hz, zeta):
+    r = f / w_hz
+    return -np.log(np.abs(1 - r**2 + 2j * zeta * r))
+
+
+def test_ratio_peaks_find_a_light_mode_over_a_trend_and_measure_its_height():
+    """A 4.2 kHz mode of ζ 0.015 on a sloping misfit with line noise of 1/SNR: the peak finder
+    puts it first, its height is log(1/2ζ) less the level beside it; without the mode no
+    candidate passes the rule a kept mode must (10 % and 4 standard errors high)."""
+    rng = np.random.default_rng(3)
+    f = np.unique(np.round(np.geomspace(1000.0, 6000.0, 180)))
+    snr = np.where(f < 3000, 200.0, 8.0)
+    trend = 0.4 * np.log(f / 1000.0)
+    noise = rng.standard_normal(f.size) / snr
+    ratio = trend + _mode_ratio(f, 4200.0, 0.015) + noise
+    peaks = joint._ratio_peaks(f, ratio, snr, 900.0, ())
+    # within a line (1 %) or two: the 3-point median may move the top by a line; it is a start
+    assert peaks and peaks[0][0] == pytest.approx(4200.0, rel=0.025)
+    h, se = joint._peak_height(f, ratio, snr, 4200.0, 0.015, ())
+    # measured 2.40 ± 0.19: log(1/2ζ) = 3.5 at the top, less over the half-power band and
+    # less the mode's own skirt 10-30 % away (which also makes the scatter there, the error)
+    assert 2.0 < h < 3.5 and se < 0.25
+    assert h > max(joint._PEAK_MIN, joint._PEAK_SE * se)  # the rule a kept mode must pass
+    flat = trend + noise
+    for fp, _ in joint._ratio_peaks(f, flat, snr, 900.0, ()):
+        h, se = joint._peak_height(f, flat, snr, fp, 0.02, ())
+        assert h < max(joint._PEAK_MIN, joint._PEAK_SE * se)
+
+
+@pytest.mark.parametrize("which", ["two_modes_disturbed", 100])
+def test_fit_fast_finds_two_modes_from_a_start_without_them(which):
+    """Lines as the high-frequency record gives them (X 0.5 µm, the noise of 100 periods,
+    1.8e-5 µm): from a start 8 % off without modes and without the delay, both modes and the
+    delay are found. two_modes_disturbed: the 4.2 kHz mode stands only 2-7× above the noise.
+    Held-out seed 100 (modes at 1.6 and 2.4 kHz): the delay grid without modes ends at 7.3
+    samples, and the search that took the largest |log Y/(Ĝ X)| went to the misfit above the
+    modes (3.1 kHz) and found none (the bench's noise seed 2: G 49 % off); the peaks of the
+    ratio, each pinned while the rest settles, find both."""
+    st = (benches.named()[which] if isinstance(which, str) else benches.draw(which)).stage
+    true = _params(st)
+    rng = np.random.default_rng(5)
+    f = np.unique(np.r_[np.arange(5, 300, 2), np.round(np.geomspace(300, 6000, 300))])
+    X = 0.5 * np.exp(2j * np.pi * rng.uniform(size=f.size))
+    s = np.full(f.size, 1.8e-5)
+
+    def spectra():
+        noise = s / np.sqrt(2) * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size))
+        Y = joint.fast_response(true, f, FS) * X + noise
+        return [(joint.PeriodicSpectra(f, X, Y, s, 100, 20000, 0), 0.0, 7000.0)]
+
+    start = {k: 1.08 * v for k, v in true.items() if k not in ("modes", "delay")}
+    ff, why = joint.fit_fast(spectra(), spectra(), FS, start)
+    got = sorted(ff.modes)
+    assert len(got) == 2, why
+    for (w, z), (wt, zt) in zip(got, sorted(st.extra_modes)):
+        assert w == pytest.approx(wt, rel=0.003)  # measured within 0.1 %
+    assert ff.delay * FS == pytest.approx(st.delay * FS, abs=0.05)
+
+
+def _w_m_case(seed=0):
+    rng = np.random.default_rng(seed)
+    f = np.geomspace(300.0, 2000.0, 200)
+    mu = 0.002 * np.exp(0.3j)
+    tau = 0.005  # Γ̂'s error at each line: a scatter well above most lines' noise
+    sig = np.where(np.arange(f.size) % 10 == 0, 1e-4, 3e-3)
+
+    def cn(n):
+        return (rng.standard_normal(n) + 1j * rng.standard_normal(n)) / np.sqrt(2)
+
+    e = mu + tau * cn(f.size) + sig * cn(f.size)
+    return f, e, sig, mu, tau
+
+
+def test_random_effects_mean_weighs_lines_by_noise_plus_scatter():
+    f, e, sig, mu, tau = _w_m_case()
+    m, se = joint._random_effects_mean(e, sig)
+    # nearly equal weights: the standard error of a mean of 200 lines of scatter √(τ² + σ²)
+    assert se == pytest.approx(np.sqrt(tau**2 + np.mean(sig**2)) / np.sqrt(f.size), rel=0.2)
+    assert abs(m - mu) < 3 * se
+    # no scatter beyond the noise (here half of σ): the 1/σ² mean and its standard error
+    e0 = mu + 0.5 * sig * (e - np.mean(e)) / np.abs(e - np.mean(e))
+    m0, se0 = joint._random_effects_mean(e0, sig)
+    w = 1 / sig**2
+    assert m0 == pytest.approx(np.sum(w * e0) / np.sum(w), rel=1e-9)
+    assert se0 == pytest.approx(1 / np.sqrt(np.sum(w)), rel=1e-9)
+
+
+def test_w_m_envelope_is_not_one_quiet_line_where_the_scatter_dominates():
+    """Every 10th line has 30× less noise than the rest, all share a scatter of 0.5 %: with
+    1/σ² weights those few lines take each window (about six effective lines): the envelope
+    reached 1.5 × (|μ| + 9-10 τ/√lines) on four seeds; weighted by noise plus scatter, at most
+    1.5 × (|μ| + 4.0 τ/√lines)."""
+    f, e, sig, mu, tau = _w_m_case()
+    W, grid, env = joint.uncertainty_weight(
+        f, e, sig, f_max=2000.0, margin=1.5, window=1.3, grid_top=1.0, min_lines=15
+    )
+    inner = (grid > 400) & (grid < 1500)  # full windows
+    n_win = np.array([np.sum(np.abs(np.log(f / g)) < np.log(1.3)) for g in grid[inner]])
+    bound = 1.5 * (abs(mu) + 5 * tau / np.sqrt(n_win))
+    assert np.all(env[inner] >= 1.5 * abs(mu) * 0.7)
+    assert np.all(env[inner] < bound)
+    mag = np.abs(np.array([complex(W(2j * np.pi * v)) for v in grid]))
+    assert np.all(mag >= env * (1 - 1e-9))
+    assert np.all(np.real(W.poles()) < 0) and np.all(np.real(W.zeros()) < 0)

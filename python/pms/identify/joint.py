@@ -281,7 +281,9 @@ def fit_fast(
         e = (fast_response(p, ff, fs) * XX - YY) * ww
         return np.r_[e.real, e.imag]
 
-    def solve(p0, nm):
+    def solve(p0, nm, pin=False):
+        """Least squares from p0 with nm modes; ``pin``: the last mode's frequency held
+        within ±2 % of its start (the rest settles around a candidate before it is freed)."""
         v0 = _pack(p0, fs)
         lb = np.full(v0.size, -np.inf)
         ub = np.full(v0.size, np.inf)
@@ -300,6 +302,10 @@ def fit_fast(
             lb[5 + 2 * i], ub[5 + 2 * i] = np.log(2 * np.pi * 200), np.log(w_top)
             v0[5 + 2 * i] = np.clip(v0[5 + 2 * i], lb[5 + 2 * i] + 1e-9, ub[5 + 2 * i] - 1e-9)
             v0[6 + 2 * i] = np.clip(v0[6 + 2 * i], lb[6 + 2 * i] + 1e-9, ub[6 + 2 * i] - 1e-9)
+        if pin and nm:
+            j = 5 + 2 * (nm - 1)
+            lb[j], ub[j] = max(lb[j], v0[j] - 0.02), min(ub[j], v0[j] + 0.02)
+            v0[j] = np.clip(v0[j], lb[j] + 1e-9, ub[j] - 1e-9)
         sol = scipy.optimize.least_squares(
             resid_of, v0, bounds=(lb, ub), args=(nm, f, Xc, Y, w), method="trf", x_scale=1.0
         )
@@ -334,29 +340,39 @@ def fit_fast(
         f"cost {c:.3g}"
     )
     fits = [(p, c, vc)]
+    snr = np.abs(Y) / np.maximum(s, 1e-300)
     for m in range(1, max_modes + 1):
         prev = fits[-1][0]
-        # The new mode where the previous model misses most above the mechanics (the ratio of
-        # data to model, smoothed over a few lines, peaks at a lightly damped mode).
-        hm = fast_response(prev, f, fs) * Xc
-        ratio = np.abs(Y / hm)
-        hi = f > 1.2 * prev["mech_wn"] / (2 * np.pi)
-        for w_, _ in prev["modes"]:
-            hi &= np.abs(f / (w_ / (2 * np.pi)) - 1) > 0.25
-        if hi.sum() < 3:
+        # Candidates where the data stand above the previous model in a peak (a lightly damped
+        # mode): peaks of log|Y / (Ĝ X)| over its broad trend, above the mechanics and away
+        # from the modes already there; each is fitted and the best fit kept
+        ratio = np.log(np.abs(Y / (fast_response(prev, f, fs) * Xc)))
+        peaks = _ratio_peaks(f, ratio, snr, 1.2 * prev["mech_wn"] / (2 * np.pi), prev["modes"])
+        if not peaks:
+            why.append(f"mode {m}: no peak in |Y/(Ĝ X)| above the mechanics; none added")
             break
-        fi = f[hi]
-        order = np.argsort(fi)
-        fi, ri = fi[order], np.log(ratio[hi][order])
-        ri = scipy.signal.medfilt(ri, 5) if ri.size >= 5 else ri
-        k = int(np.argmax(np.abs(ri)))
         cands = []
-        for zeta0 in (0.02, 0.05):
-            trial = dict(prev, modes=(*prev["modes"], (2 * np.pi * fi[k], zeta0)))
-            cands.append(solve(trial, m))
-        cand = min(cands, key=lambda t: t[1])
+        for f_pk, _ in peaks[:_PEAK_TRIES]:
+            for zeta0 in (0.02, 0.05):
+                trial = dict(prev, modes=(*prev["modes"], (2 * np.pi * f_pk, zeta0)))
+                try:
+                    # pinned to its peak first, so that the base parameters (and a delay that
+                    # took up the missing mode's phase) settle around it, then free
+                    got = solve(solve(trial, m, pin=True)[0], m)
+                except (ValueError, np.linalg.LinAlgError):
+                    continue
+                # a candidate that left its peak (e.g. for a mode already there) ranks last
+                stayed = abs(got[0]["modes"][-1][0] / (2 * np.pi * f_pk) - 1) < 0.05
+                cands.append((not stayed, got[1], got))
+        if not cands:
+            break
+        cand = min(cands, key=lambda t: t[:2])[2]
         gain = 1.0 - cand[2] / fits[-1][2]
-        if gain > 0.1 and cand[1] < fits[-1][1]:
+        fm = cand[0]["modes"][-1]
+        f_m = fm[0] / (2 * np.pi)
+        # the fitted mode must stand on a peak of the data over the previous model, there
+        prom, se = _peak_height(f, ratio, snr, f_m, fm[1], prev["modes"])
+        if gain > 0.1 and cand[1] < fits[-1][1] and prom >= max(_PEAK_MIN, _PEAK_SE * se):
             # the delay grid again with the mode in place: without it the delay took up the
             # mode's phase (two_modes_disturbed: 4.2 samples for 1.5) and stays in that valley
             for d in np.arange(0.0, 4.01, 0.5):
@@ -369,18 +385,79 @@ def fit_fast(
             fits.append(cand)
             fm = cand[0]["modes"][-1]
             why.append(
-                f"mode {m}: {fm[0] / (2 * np.pi):.1f} Hz, zeta {fm[1]:.4f} kept: held-out "
-                f"cost {fits[-2][2]:.3g} → {cand[2]:.3g} (−{100 * gain:.0f} %, > 10 %)"
+                f"mode {m}: {fm[0] / (2 * np.pi):.1f} Hz, zeta {fm[1]:.4f} kept: a peak of "
+                f"{100 * np.expm1(prom):.0f} % in |Y/(Ĝ X)| there, held-out cost "
+                f"{fits[-2][2]:.3g} → {cand[2]:.3g} (−{100 * gain:.0f} %, > 10 %)"
             )
         else:
-            fm = cand[0]["modes"][-1]
             why.append(
-                f"mode {m} not kept (tried {fm[0] / (2 * np.pi):.0f} Hz): held-out cost "
-                f"{fits[-1][2]:.3g} → {cand[2]:.3g} (needs −10 %)"
+                f"mode {m} not kept (best of peaks at "
+                + ", ".join(f"{fp:.0f}" for fp, _ in peaks[:_PEAK_TRIES])
+                + f" Hz: {f_m:.0f} Hz, a peak of {100 * np.expm1(prom):.0f} ± "
+                f"{100 * se:.0f} % there, needs {100 * np.expm1(_PEAK_MIN):.0f} % and {_PEAK_SE:g} "
+                f"standard errors): held-out cost {fits[-1][2]:.3g} → {cand[2]:.3g} (needs −10 %)"
             )
             break
     p, c, vc = fits[-1]
     return FastFit(p, c, vc, int(f.size)), why
+
+
+#: Mode candidates tried per round (the highest peaks), and the least peak a kept mode must
+#: stand on: |Y/(Ĝ X)| 10 % above its level 10-30 % away in frequency.
+_PEAK_TRIES = 3
+_PEAK_MIN = float(np.log(1.1))
+#: ... and this many standard errors of its height.
+_PEAK_SE = 4.0
+
+
+def _peak_height(f, ratio, snr, f_m: float, zeta: float, modes):
+    """(height, standard error) of the log ratio data / model at a mode of f_m Hz, ζ: its
+    mean over the lines within the half-power band (±max(1.5 ζ, 1.2 %)), weighted by SNR²
+    (1/SNR is the noise of a line's log ratio), less its median 10-30 % away (lines within
+    10 % of the other ``modes`` left out). The standard error is the larger of the noise's and
+    the line-to-line scatter's 10-30 % away (a robust σ of neighbours' differences, 1.4826 ×
+    their MAD / √2, over √lines): lines scatter more than their noise where Γ̂'s error at
+    each line adds to it, while a skirt or another mode there is smooth and does not count."""
+    d = np.abs(f / f_m - 1)
+    near = d < max(1.5 * zeta, 0.012)
+    ring = (d > 0.1) & (d < 0.3)
+    for w, _ in modes:
+        ring &= np.abs(f / (w / (2 * np.pi)) - 1) > 0.1
+    if not near.any() or ring.sum() < 3:
+        return 0.0, np.inf
+    wt = snr[near] ** 2
+    level = np.median(ratio[ring])
+    h = float(np.sum(wt * ratio[near]) / np.sum(wt) - level)
+    # line-to-line scatter (differences of neighbours: blind to skirts and other modes)
+    dr = np.diff(ratio[ring][np.argsort(f[ring])])
+    spread = 1.4826 * np.median(np.abs(dr - np.median(dr))) / np.sqrt(2 * near.sum())
+    return h, float(max(1.0 / np.sqrt(np.sum(wt)), spread))
+
+
+def _ratio_peaks(f, ratio, snr, f_lo: float, modes, snr_min: float = 3.0):
+    """Peaks of the log ratio data / model over its trend: [(f Hz, height)], highest first.
+
+    Lines above ``f_lo`` Hz, with |Y| ≥ ``snr_min`` × its noise, further than 10 % from a mode
+    already in ``modes`` ((ω, ζ) pairs), sorted by frequency; a 3-point median against stray
+    lines (a mode of ζ 0.015 spans three 1 % lines); the trend is the running median over ±30 % in frequency, which a mode of ζ ≤ 0.05
+    (half-power width ±5 %) stands above."""
+    sel = (f > f_lo) & (snr >= snr_min)
+    for w, _ in modes:
+        sel &= np.abs(f / (w / (2 * np.pi)) - 1) > 0.1
+    if sel.sum() < 7:
+        return []
+    o = np.argsort(f[sel])
+    fi, ri = f[sel][o], ratio[sel][o]
+    ri = scipy.signal.medfilt(ri, 3)
+    lf = np.log(fi)
+    trend = np.array([np.median(ri[np.abs(lf - v) < np.log(1.3)]) for v in lf])
+    d = ri - trend
+    idx, _ = scipy.signal.find_peaks(d, prominence=0.02)
+    if idx.size == 0:
+        return []
+    h = d[idx]
+    order = np.argsort(h)[::-1]
+    return [(float(fi[idx[i]]), float(h[i])) for i in order if h[i] > 0]
 
 
 def _creep_resp(creep, f):
@@ -417,10 +494,13 @@ def uncertainty_weight(
     window: float = 1.15,
     spread: float = 2.0,
     grid_top: float = 1.25,
+    min_lines: int = 3,
+    points: int = 30,
 ) -> tuple[control.TransferFunction, np.ndarray, np.ndarray]:
     """A stable minimum-phase W_m(s) with |W_m(jω)| ≥ margin × the envelope of the relative
-    error over log-frequency windows of ±(``window`` − 1), never below ``floor``, on a grid to
-    ``grid_top`` × ``f_max``. A real ``e`` (magnitudes): the envelope is the RMS with the noise
+    error over log-frequency windows of ±(``window`` − 1) (widened to the nearest
+    ``min_lines`` lines where it holds fewer), never below ``floor``, on a grid of ``points``
+    log-spaced frequencies to ``grid_top`` × ``f_max``. A real ``e`` (magnitudes): the envelope is the RMS with the noise
     removed, √max(e² − σ², 0). A complex ``e`` (Y/(Ĝ X) − 1 itself): the error of a smooth G
     is the complex mean over the window (Γ̂'s error at each line and the noise scatter about
     it), so the envelope is |mean| + ``spread`` standard errors of the mean (lines weighted
@@ -433,23 +513,18 @@ def uncertainty_weight(
     f = np.asarray(f, float)
     e = np.asarray(e)
     sig = np.asarray(sig, float)
-    grid = np.geomspace(max(1.0, f.min()), f_max * grid_top, 30)
+    grid = np.geomspace(max(1.0, f.min()), f_max * grid_top, points)
     env = np.empty(grid.size)
     for i, g in enumerate(grid):
         sel = np.abs(np.log(f / g)) < np.log(window)
-        if sel.sum() < 3:
-            sel = np.argsort(np.abs(np.log(f / g)))[:3]
+        if sel.sum() < min_lines:  # the nearest lines in log-frequency (a wider window)
+            sel = np.argsort(np.abs(np.log(f / g)))[: min(min_lines, f.size)]
         if np.iscomplexobj(e):
             # G's error is smooth in frequency, the rest (Γ̂'s error at each line, noise) is
             # not: the complex mean over the window estimates it, plus `spread` standard
-            # errors of that mean (from the scatter of the lines about it)
-            es = e[sel]
-            w = 1.0 / np.maximum(sig[sel], 1e-12) ** 2
-            w = w / w.sum()
-            m = np.sum(w * es)
-            scatter = np.sqrt(np.sum(w * np.abs(es - m) ** 2))
-            n_eff = 1.0 / np.sum(w**2)
-            env[i] = np.abs(m) + spread * scatter / np.sqrt(max(n_eff - 1.0, 1.0))
+            # errors of that mean
+            m, se = _random_effects_mean(e[sel], sig[sel])
+            env[i] = np.abs(m) + spread * se
         else:
             e2 = np.maximum(np.abs(e[sel]) ** 2 - sig[sel] ** 2, 0.0)
             env[i] = np.sqrt(np.mean(e2))
@@ -463,9 +538,34 @@ def uncertainty_weight(
     return W, grid, env
 
 
+def _random_effects_mean(e, sig):
+    """(mean, its standard error) of complex values e_i = μ + ε_i + η_i: the noise ε_i of
+    standard deviation σ_i (known) and a scatter η_i of unknown variance τ² (Γ̂'s error at
+    each line, as large as the noise or larger). τ² by DerSimonian and Laird's moment estimate
+    from the 1/σ² weighted fit, then weights 1/(σ² + τ²): with the noise alone (τ = 0) the
+    1/σ² mean; with a scatter above the noise, nearly equal weights, so that a line of tiny σ
+    does not take the whole window (as 1/σ² weights do, which leaves one effective line)."""
+    e = np.asarray(e, complex)
+    s2 = np.maximum(np.asarray(sig, float), 1e-12) ** 2
+    w0 = 1.0 / s2
+    m0 = np.sum(w0 * e) / np.sum(w0)
+    k = e.size
+    tau2 = 0.0
+    if k > 1:
+        q = float(np.sum(w0 * np.abs(e - m0) ** 2))
+        denom = float(np.sum(w0) - np.sum(w0**2) / np.sum(w0))
+        tau2 = max(0.0, (q - (k - 1)) / denom) if denom > 0 else 0.0
+    w = 1.0 / (s2 + tau2)
+    return complex(np.sum(w * e) / np.sum(w)), float(1.0 / np.sqrt(np.sum(w)))
+
+
 def _fit_magnitude(grid, target) -> control.TransferFunction:
-    """Biproper stable minimum-phase rational of order ≤ 3 fitted to |target| in log-log."""
-    lg = np.log(grid)
+    """Biproper stable minimum-phase rational of order ≤ 3 fitted to |target| in log-log.
+
+    Each order from several starts (first-order pairs all lags, all leads, or alternating:
+    an envelope that dips in the middle needs a lag then a lead); the fit kept is the one
+    whose mean log-excess over the target is least once it is scaled to bound the target
+    everywhere (what W_m's tightness is), plus 0.01 per order."""
     lt = np.log(target)
     w = 2 * np.pi * grid
 
@@ -480,21 +580,31 @@ def _fit_magnitude(grid, target) -> control.TransferFunction:
 
     best = None
     for order in (1, 2, 3):
-        v0 = np.r_[
-            lt[0],
-            np.log(2 * np.pi * np.geomspace(grid[0] * 3, grid[-1] / 2, order)),
-            np.log(2 * np.pi * np.geomspace(grid[0] * 6, grid[-1], order)),
-        ]
+        lo = 2 * np.pi * np.geomspace(grid[0] * 3, grid[-1] / 2, order)
+        hi = 2 * lo
+        starts = [(lo, hi), (hi, lo)]  # lags, leads
+        if order > 1:
+            lag = np.arange(order) % 2 == 0
+            starts += [(np.where(lag, lo, hi), np.where(lag, hi, lo))]
+            starts += [(np.where(lag, hi, lo), np.where(lag, lo, hi))]
 
         def res(v, order=order):
             r = np.log(mag(v, order)) - lt
             # an upper envelope: being under costs 4× as much as being over
             return np.where(r < 0, 2.0 * r, r)
 
-        sol = scipy.optimize.least_squares(res, v0, method="lm", max_nfev=2000)
-        c = float(np.mean(sol.fun**2)) * (1 + 0.05 * order)
-        if best is None or c < best[0]:
-            best = (c, sol.x, order)
+        # corners within 30× of the grid's ends, the gain within e^±10 of the target's
+        lb = np.r_[lt.min() - 10.0, np.full(2 * order, np.log(2 * np.pi * grid[0] / 30))]
+        ub = np.r_[lt.max() + 10.0, np.full(2 * order, np.log(2 * np.pi * grid[-1] * 30))]
+        for zs0, ps0 in starts:
+            v0 = np.clip(np.r_[lt[0], np.log(zs0), np.log(ps0)], lb + 1e-9, ub - 1e-9)
+            sol = scipy.optimize.least_squares(
+                res, v0, bounds=(lb, ub), method="trf", max_nfev=2000
+            )
+            excess = np.log(mag(sol.x, order)) - lt
+            c = float(np.mean(excess - excess.min())) + 0.01 * order
+            if best is None or c < best[0]:
+                best = (c, sol.x, order)
     _, v, order = best
     k = np.exp(v[0])
     zs = np.exp(v[1 : 1 + order])
@@ -504,5 +614,4 @@ def _fit_magnitude(grid, target) -> control.TransferFunction:
     for z, p in zip(zs, ps):
         num = np.polymul(num, [1.0 / z, 1.0])
         den = np.polymul(den, [1.0 / p, 1.0])
-    del lg
     return control.tf(k * num, den)
