@@ -96,6 +96,17 @@ def identified(name: str, bench, cache: Path | None):
 
 
 def run_rc(design, bench, model, w_m, seed, periods=40, **kw):
+    if design.info.get("tones_rejected_hz"):
+        # design_repetitive refuses a loop with resonant tone terms: the same design without
+        design = design_composite(
+            design.model,
+            FS,
+            variant=design.variant,
+            reference_hz=design.reference_hz,
+            feedback_design=design.feedback_design,
+            prefilter_hz=design.prefilter_hz,
+            feedforward_design=design.feedforward_design,
+        )
     n_lead = 400  # the 20 ms lead-in
     n = n_lead + round(periods * FS / 600.0) + TAIL
     r = np.clip(sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0), *design.travel)

@@ -129,6 +129,19 @@ def design_repetitive(
         np.isfinite(max_command_gain) and max_command_gain > 0
     ):
         raise InvalidArgument(f"max_command_gain must be > 0 or None, got {max_command_gain}")
+    tones = (getattr(design, "info", None) or {}).get("tones_rejected_hz")
+    if tones:
+        # Measured on two_modes_disturbed (inner loop, 73/120 Hz terms, 600 Hz table): the
+        # repetitive loop diverged after the output step (0.03 → 2.7 µm, guard tripped 3 times)
+        # while the same design without the table settled to 0.016 µm. The resonances' slow
+        # envelope (1/β ≈ 30–50 ms) is not settled within one table period, which the
+        # per-period update assumes. Refused until that interaction is designed for.
+        raise InvalidArgument(
+            f"design {getattr(design, 'name', '')!r} rejects output tones at "
+            + ", ".join(f"{f:g}" for f in tones)
+            + " Hz with resonant terms: repetitive control on such a loop is not supported "
+            "(design the composite without reject_tones_hz for it)"
+        )
     lf = learning_filter(
         design,
         2 * N,

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pms import RepetitiveController
+from pms.errors import InvalidArgument
 from pms.paper.scenarios import default_bench, sine_with_lead_in
 
 FS = 20000.0
@@ -148,3 +149,12 @@ def test_repetitive_loop_learns_sine600(design600):
 # measured on this bench and seed: 0.0084 µm over periods 31-40 (0.027 without the
 # command-gain cap, max_command_gain=None)
 RC_TOL = 0.012
+
+
+def test_a_loop_with_resonant_tone_terms_is_refused():
+    """Repetitive control on a loop whose K carries resonant tone terms diverged after an
+    output step (two_modes_disturbed, 0.03 → 2.7 µm): design_repetitive refuses that design."""
+    model = pms.PMSModel.paper()
+    with_tones = pms.design_composite(model, FS, reference_hz=600.0, reject_tones_hz=[120.0])
+    with pytest.raises(InvalidArgument, match=r"output tones at 120 Hz"):
+        pms.design_repetitive(with_tones, 100, harmonic_hz=600.0)
