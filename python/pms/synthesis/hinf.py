@@ -21,7 +21,7 @@ import numpy as np
 
 from pms.errors import DesignInfeasible
 
-from .slicot import SlycotError, sb10ad
+from .slicot import SlycotError, hinf_norm, sb10ad
 
 __all__ = ["HinfResult", "as_statespace", "controller_statespace", "hinf", "lft_lower"]
 
@@ -111,10 +111,28 @@ def _try(P, nmeas, ncon, gamma):
             return None
         msg = _STRUCTURAL.get(err.info, str(err))
         raise ValueError(f"H∞ synthesis failed (SB10AD info {err.info}): {msg}") from None
-    _, Ak, Bk, Ck, Dk, Ac, Bc, Cc, Dc, rcond = out
+    _, Ak, Bk, Ck, Dk, Ac, _, _, _, rcond = out
     if Ac.size and np.max(np.linalg.eigvals(Ac).real) >= 0:
         return None  # SB10AD's admissibility passed but the loop is not stable: treat as too small
-    return (control.ss(Ak, Bk, Ck, Dk), control.ss(Ac, Bc, Cc, Dc), rcond)
+    K = control.ss(Ak, Bk, Ck, Dk)
+    # the check of what SB10AD claims: F_l(P, K), closed here, stable with ‖·‖∞ ≤ γ. On badly
+    # scaled plants (a weight pole at −1e-4 rad/s next to modes at 1e4 rad/s) its Riccati
+    # solutions can be wrong while it reports success: on the identified paper bench with W_m a
+    # "γ = 1.46" controller had a pole at +0.017 rad/s and ‖F_l(P, K)‖∞ = 173 below 0.01 Hz
+    try:
+        CL = lft_lower(P, K, nmeas, ncon)
+    except ValueError:  # ill-posed loop
+        return None
+    Acl = np.asarray(CL.A, float)
+    if Acl.size and np.max(np.linalg.eigvals(Acl).real) >= 0:
+        return None
+    if hinf_norm(Acl, CL.B, CL.C, CL.D) > gamma * (1.0 + _NORM_TOL):
+        return None  # not a γ controller: treat γ as too small
+    return (K, CL, rcond)
+
+
+#: relative slack of the ‖F_l(P, K)‖∞ ≤ γ check of every SB10AD controller
+_NORM_TOL = 1e-3
 
 
 def hinf(

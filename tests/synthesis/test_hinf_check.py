@@ -1,0 +1,113 @@
+"""What SB10AD returns is checked (‖F_l(P, K)‖∞ ≤ γ), and a sub-sample delay's Padé stays out of
+the synthesis plant (issue 13: the identified paper bench's 600 Hz design with W_m).
+
+The case: the paper model with the delay identification reports on the paper bench (0.19 µs,
+0.004 samples) and the identification's own W_m there. The Padé of that delay has poles at
+1.8e7 rad/s; with the integral weight's pole at −1e-4 rad/s the generalised plant's eigenvalues
+span 11 decades, and SB10AD then returned a "γ = 1.46" controller with a pole at +0.017 rad/s
+whose closed loop had ‖·‖∞ = 173 below 0.01 Hz (µ 3.07 after reduction, refused by
+design_composite).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import control
+import numpy as np
+import pms
+import pytest
+from pms.errors import DesignInfeasible
+from pms.synthesis import (
+    design_feedback,
+    freqresp,
+    hysteresis_gain,
+    model_error_bound,
+    paper_w1,
+    paper_w2,
+    piezo_plant,
+    reference_weight,
+)
+from pms.synthesis.hinf import hinf, lft_lower
+from pms.synthesis.model_error import design_G, fast_pade
+from pms.synthesis.slicot import hinf_norm
+
+#: the identification's W_m on the paper bench (pms.identify.identify of default_bench(), seed 0)
+W_M_PAPER_BENCH = control.tf([7.421e-07, 0.0006136, 0.1268], [3.419e-09, 0.01413, 1.0])
+
+
+@pytest.fixture(scope="module")
+def bench_like():
+    return dataclasses.replace(pms.PMSModel.paper(), delay=1.9e-7)
+
+
+def _cover_plant(model, G):
+    hg = hysteresis_gain(model.hysteresis, model.u_min, model.u_max, min_excursion=0.25)
+    fc = np.logspace(-2, 5, 400)
+    wm = np.abs(freqresp(control.ss(W_M_PAPER_BENCH), 2 * np.pi * fc)[:, 0, 0])
+    W_c = model_error_bound(fc, hg.w_u + (1 + hg.w_u) * wm, order=3, margin=1.0)
+    w1 = control.tf(paper_w1()) + reference_weight(600.0, 25.0, 0.002)
+    return piezo_plant(G, hg.k_h, W_c, w1, paper_w2(), 0.1, 1e-4)
+
+
+def _norm(P, K):
+    cl = lft_lower(P, K, 1, 1)
+    assert np.max(np.linalg.eigvals(np.asarray(cl.A)).real) < 0
+    return hinf_norm(cl.A, cl.B, cl.C, cl.D)
+
+
+def test_hinf_controller_meets_its_gamma_on_an_ill_conditioned_plant(bench_like):
+    """With the Padé of the 0.19 µs delay in P: whatever γ comes back, the closed loop meets it
+    (before the check: γ 1.46 reported, ‖F_l(P, K)‖∞ 173)."""
+    P = _cover_plant(bench_like, design_G(bench_like))
+    r = hinf(P, 1, 1, gamma_rel=1.002)
+    assert _norm(P, r.K) <= r.gamma * (1 + 1e-3)
+
+
+def test_without_the_fast_pade_the_gamma_is_the_designs(bench_like):
+    """Without that Padé SB10AD is reliable: γ 2.03 (the stand-in designs' range), and met."""
+    assert fast_pade(bench_like)
+    G = control.ss(bench_like.G_ev() * bench_like.G_m())
+    P = _cover_plant(bench_like, G)
+    r = hinf(P, 1, 1, gamma_rel=1.002)
+    assert 1.5 < r.gamma < 2.2
+    assert _norm(P, r.K) <= r.gamma * (1 + 1e-3)
+
+
+def test_fast_pade_only_for_sub_sample_delays():
+    m = pms.PMSModel.paper()
+    assert not fast_pade(m)  # no delay
+    assert not fast_pade(dataclasses.replace(m, delay=5e-5))  # one sample at 20 kHz
+    assert not fast_pade(dataclasses.replace(m, delay=1e-4))
+    assert fast_pade(dataclasses.replace(m, delay=1e-7))
+
+
+def test_hinf_norm_matches_the_peak_of_a_known_system():
+    # 1/(s² + 0.2 s + 1): peak 1/(2ζ√(1 − ζ²)) = 5.0252 at ζ = 0.1
+    A = np.array([[0.0, 1.0], [-1.0, -0.2]])
+    n = hinf_norm(A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), np.zeros((1, 1)))
+    assert abs(n - 1 / (2 * 0.1 * np.sqrt(1 - 0.01))) < 1e-6
+
+
+@pytest.mark.slow
+def test_identified_bench_600hz_design_with_w_m_has_a_stable_K(bench_like):
+    """The failing case end to end (reproduce's settings: order 8, structure polish): the K that
+    comes back is stable, its γ is the stand-in designs' (not 1.46 with a K of norm 173), and
+    µ on the proof grid is within 10 % of γ (measured: γ 1.24, µ 1.29; not proven with this
+    W_m, which is 5–25× loose, and the notes say so with the number)."""
+    try:
+        d = design_feedback(
+            bench_like,
+            reference_hz=600.0,
+            model_error=W_M_PAPER_BENCH,
+            structure_polish=True,
+            order=8,
+        )
+    except DesignInfeasible as err:  # allowed only with the numbers in the message
+        assert "γ =" in str(err) and "µ =" in str(err)
+        return
+    assert np.max(np.linalg.eigvals(np.asarray(d.K.A)).real) < 0
+    assert d.gamma < 2.5
+    assert d.mu_check_peak < 1.1 * d.gamma
+    if not d.robust_performance_proven:
+        assert any("µ =" in n for n in d.proof_notes)
