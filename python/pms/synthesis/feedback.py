@@ -21,7 +21,7 @@ from pms.lti.analysis import loop_margins
 from .dk import check_omega, closed_loop_mu, dk_iteration, freqresp
 from .hinf import as_statespace, hinf, lft_lower
 from .interconnection import PIEZO_BLOCKS, piezo_blocks, piezo_plant
-from .model_error import design_G, model_error_bound
+from .model_error import delay_pade, design_G, fast_pade, model_error_bound
 from .mu import mu_upper_bound
 from .polish import polish_controller, polish_statespace
 from .reduce import reduce
@@ -396,11 +396,21 @@ def design_feedback(
     # lies in that disc): D-K on two blocks converges (on three it does not), and the proof is
     # then done on the true three-block structure of P
     W_c = None
+    G_syn = G_design
     if W_m is not None and cover:
-        fc = np.logspace(-2, 5, 400)  # W_m and W_c are flat beyond (biproper fits)
+        # to 10 MHz: an identified W_m keeps rising to ~1 MHz (a delay-like error), and a cover
+        # that stops at 100 kHz left the proof µ 1.29 at 1 MHz (paper bench, 600 Hz)
+        fc = np.logspace(-2, 7, 500)  # W_m and W_c are flat beyond (biproper fits)
         wm_mag = np.abs(freqresp(W_m, 2 * np.pi * fc)[:, 0, 0])
+        if simplify and fast_pade(model):
+            # a sub-sample delay's Padé (poles decades above every mode) breaks SB10AD: the
+            # synthesis plant goes without it, and the cover takes its error: G·Padé·(1 + W_m Δ)
+            # = G (1 + δ) with |δ| ≤ |Padé − 1| + |W_m| (Padé is all-pass)
+            G_syn = as_statespace(model.G_ev() * model.G_m(), "G_e G_v G_m")
+            pade = delay_pade(model.delay)
+            wm_mag = wm_mag + np.abs(freqresp(pade, 2 * np.pi * fc)[:, 0, 0] - 1.0)
         W_c = model_error_bound(fc, hg.w_u + (1 + hg.w_u) * wm_mag, order=3, margin=1.0)
-        Ps, sblocks = piezo_plant(G_design, hg.k_h, W_c, w1_design, w2, wr, wn), PIEZO_BLOCKS
+        Ps, sblocks = piezo_plant(G_syn, hg.k_h, W_c, w1_design, w2, wr, wn), PIEZO_BLOCKS
     else:
         Ps, sblocks = P, blocks
     # three blocks make every µ evaluation ~10× dearer: polish on a thinner grid (the proof
@@ -464,6 +474,15 @@ def design_feedback(
     mu_full = float(
         closed_loop_mu(Ps, K_full, sblocks, omega_check, check_stability=False)[0].max()
     )
+    if not _stable_K(K):
+        # never ship an unstable K: a stable loop with it is no controller the firmware runs
+        poles = np.linalg.eigvals(np.asarray(K.A, float))
+        bad = ", ".join(f"{p:.4g}" for p in poles[poles.real >= 0])
+        raise DesignInfeasible(
+            f"design_feedback: no stable {order}-state controller: K has right-half-plane "
+            f"pole(s) at {bad} rad/s (γ = {gamma:.4f}, µ = {float(mu.max()):.4f} on the "
+            f"polish grid, K_full µ = {mu_full:.4f}, K_full stable: {_stable_K(K_full)})"
+        )
     margins = loop_margins(G_full, K, hg.k_h)
     rs = [_feedback_stable(G_full, K, k) for k in gains]
     # ---- the proof, on the independent dense grid
@@ -621,6 +640,11 @@ def _feedback_stable(G, K, k: float) -> bool:
     return not cl.nstates or bool(np.max(np.linalg.eigvals(np.asarray(cl.A)).real) < 0)
 
 
+def _stable_K(K) -> bool:
+    """Every pole of K in the open left half plane (the Rust filters refuse any other K)."""
+    return not K.nstates or bool(np.max(np.linalg.eigvals(np.asarray(K.A, float)).real) < 0)
+
+
 def _stable_loop(P, K) -> bool:
     cl = lft_lower(P, K, 1, 1)
     return not cl.nstates or bool(np.max(np.linalg.eigvals(np.asarray(cl.A)).real) < 0)
@@ -668,9 +692,10 @@ def _weighted_fit(K_start, K_full, G, k_h, omega):
 
 def _best_reduction(P, K_full, order, omega, G, k_h, fast_hz, blocks=PIEZO_BLOCKS):
     """Candidates: balanced truncation (DC-matched or plain) with and without fast-mode
-    stripping, and their
-    |T|-weighted refits; the one with the smallest robust-performance µ on ``omega`` among those
-    giving a stable loop wins (µ = inf if none does)."""
+    stripping, and their |T|-weighted refits, each with its real right-half-plane poles slower
+    than the grid mirrored (:func:`_mirror_slow_unstable_poles`); the one with the smallest
+    robust-performance µ on ``omega`` among the stable controllers giving a stable loop wins
+    (µ = inf if none does)."""
     cands = []
     for fh, keep_dc in ((fast_hz, True), (None, True), (fast_hz, False), (None, False)):
         try:
@@ -687,8 +712,10 @@ def _best_reduction(P, K_full, order, omega, G, k_h, fast_hz, blocks=PIEZO_BLOCK
             if Kc.nstates and np.any(np.asarray(Kc.D) != 0):
                 cands.append(control.ss(Kc.A, Kc.B, Kc.C, np.zeros_like(np.asarray(Kc.D))))
     best, best_mu = None, None
+    w_floor = float(np.min(omega))
     for Kc in cands:
-        if _stable_loop(P, Kc):
+        Kc, _ = _mirror_slow_unstable_poles(Kc, w_floor)
+        if _stable_loop(P, Kc) and _stable_K(Kc):
             mu = closed_loop_mu(P, Kc, blocks, omega)[0]
         else:
             mu = np.full(len(omega), np.inf)

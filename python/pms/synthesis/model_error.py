@@ -22,7 +22,7 @@ from scipy.optimize import least_squares
 from .dk import ScaleFit, _bounds, _logmag, fit_scale, freqresp
 from .hinf import as_statespace
 
-__all__ = ["design_G", "model_error_bound", "standin_model_error"]
+__all__ = ["delay_pade", "design_G", "fast_pade", "model_error_bound", "standin_model_error"]
 
 
 def model_error_bound(
@@ -93,9 +93,34 @@ def design_G(model, pade_order: int = 2) -> control.StateSpace:
     W_m covers) times a Padé approximant of the model's delay."""
     g = model.G_ev() * model.G_m()
     if getattr(model, "delay", 0.0):
-        num, den = control.pade(model.delay, int(pade_order))
-        g = g * control.tf(num, den)
+        g = g * delay_pade(model.delay, pade_order)
     return as_statespace(g, "design G")
+
+
+def delay_pade(delay: float, pade_order: int = 2) -> control.TransferFunction:
+    """The Padé approximant of e^{−s·delay} that :func:`design_G` uses (all-pass)."""
+    num, den = control.pade(float(delay), int(pade_order))
+    return control.tf(num, den)
+
+
+def fast_pade(model, ratio: float = 100.0, pade_order: int = 2) -> bool:
+    """True when the Padé of ``model``'s delay in :func:`design_G` has poles more than ``ratio``
+    times faster than every pole of the rest of G (G_e·G_v·G_m).
+
+    Such a delay is far below a sample (identification reports e.g. 0.19 µs where the stage has
+    none) and its Padé poles (≈ 3.5/delay rad/s) are the fastest dynamics of the plant by
+    decades: they spread the eigenvalues of the generalised plant over 11 decades with the
+    integral weight's pole at −1e-4 rad/s, and SB10AD then returns controllers that violate the
+    γ it was asked for. The synthesis leaves such a Padé out and puts its error |Padé − 1| into
+    the model-error cover instead (:func:`pms.synthesis.design_feedback`)."""
+    d = float(getattr(model, "delay", 0.0) or 0.0)
+    if d <= 0:
+        return False
+    rest = as_statespace(model.G_ev() * model.G_m(), "G_e G_v G_m")
+    w_rest = float(np.max(np.abs(np.linalg.eigvals(np.asarray(rest.A))))) if rest.nstates else 1.0
+    pade = control.ss(delay_pade(d, pade_order))
+    w_pade = float(np.min(np.abs(np.linalg.eigvals(np.asarray(pade.A)))))
+    return w_pade > ratio * w_rest
 
 
 def standin_model_error(
