@@ -29,7 +29,7 @@ from pms.synthesis import (
     reference_weight,
 )
 from pms.synthesis.hinf import hinf, lft_lower
-from pms.synthesis.model_error import design_G, fast_pade
+from pms.synthesis.model_error import design_G, design_model_error, fast_pade
 from pms.synthesis.slicot import hinf_norm
 
 #: the identification's W_m on the paper bench (pms.identify.identify of default_bench(), seed 0)
@@ -111,3 +111,27 @@ def test_identified_bench_600hz_design_with_w_m_has_a_stable_K(bench_like):
     assert d.mu_check_peak < 1.1 * d.gamma
     if not d.robust_performance_proven:
         assert any("µ =" in n for n in d.proof_notes)
+
+
+def test_design_model_error_covers_creep_delay_and_the_given_w_m():
+    """The identification's W_m is relative to G·e^{−s·delay} (creep, exact delay); converted,
+    it bounds |G e^{−s·delay} (1 + W_m Δ)/G_d − 1| for every |Δ| = 1 against G_d = design_G
+    (no creep, Padé): checked on 12 phases of Δ at 400 frequencies, 0.001 Hz – 1 MHz. The
+    creep's ≈ 20 % at 0.001 Hz is in it (the given W_m is 12.7 %), and at 20–600 Hz it stays
+    within 10 % of the given W_m (measured ≤ 3 %)."""
+    model = dataclasses.replace(pms.PMSModel.paper(), delay=5e-5)
+    Wd = design_model_error(model, W_M_PAPER_BENCH)
+    f = np.logspace(-3, 6, 400)
+    w = 2 * np.pi * f
+    g_d = freqresp(design_G(model), w)[:, 0, 0]
+    g_t = freqresp(control.ss(model.G()), w)[:, 0, 0] * np.exp(-1j * w * model.delay)
+    wm = freqresp(control.ss(W_M_PAPER_BENCH), w)[:, 0, 0]
+    wd = np.abs(freqresp(control.ss(Wd), w)[:, 0, 0])
+    for phi in np.linspace(0, 2 * np.pi, 12, endpoint=False):
+        delta = np.abs(g_t * (1 + np.abs(wm) * np.exp(1j * phi)) / g_d - 1)
+        assert np.all(delta <= wd * (1 + 1e-6))
+    assert wd[0] > abs(wm[0]) + 0.05
+    band = (f >= 20) & (f <= 600)
+    assert np.all(wd[band] <= 1.1 * np.abs(wm[band]))
+    with pytest.raises(ValueError, match="SISO"):
+        design_model_error(model, control.ss(np.zeros((2, 2)), np.zeros((2, 1)), np.eye(2), 0))

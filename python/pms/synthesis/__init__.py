@@ -20,7 +20,7 @@ from .dk import DKResult, closed_loop_mu, dk_iteration, fit_scale, freqresp
 from .feedback import FeedbackDesign, design_feedback
 from .hinf import HinfResult, hinf, lft_lower
 from .interconnection import PIEZO_BLOCKS, piezo_blocks, piezo_plant
-from .model_error import design_G, model_error_bound, standin_model_error
+from .model_error import design_G, design_model_error, model_error_bound, standin_model_error
 from .mu import mu_upper_bound
 from .polish import polish_controller
 from .reduce import reduce
@@ -36,6 +36,7 @@ __all__ = [
     "closed_loop_mu",
     "design_G",
     "design_feedback",
+    "design_model_error",
     "dk_iteration",
     "fit_scale",
     "freqresp",

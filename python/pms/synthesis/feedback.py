@@ -21,7 +21,13 @@ from pms.lti.analysis import loop_margins
 from .dk import check_omega, closed_loop_mu, dk_iteration, freqresp
 from .hinf import as_statespace, hinf, lft_lower
 from .interconnection import PIEZO_BLOCKS, piezo_blocks, piezo_plant
-from .model_error import delay_pade, design_G, fast_pade, model_error_bound
+from .model_error import (
+    delay_pade,
+    design_G,
+    design_model_error,
+    fast_pade,
+    model_error_bound,
+)
 from .mu import mu_upper_bound
 from .polish import polish_controller, polish_statespace
 from .reduce import reduce
@@ -272,6 +278,7 @@ def design_feedback(
     cover: bool = True,
     dk_options: dict | None = None,
     structure_polish: bool = False,
+    model_error_base: str = "design",
 ) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -326,7 +333,11 @@ def design_feedback(
 
     Model error (``model_error`` = W_m, a stable minimum-phase SISO weight bounding the relative
     error of the linear part, e.g. from :func:`~pms.synthesis.model_error_bound`; None keeps the
-    behaviour above): the plant becomes y = G (1 + W_m Δ_m) Γ(u) with G = G_e·G_v·G_m·Padé(delay)
+    behaviour above). With ``model_error_base="design"`` (default) W_m is relative to the G
+    designed on (below); with ``"model"`` it is relative to ``model.G()``·e^{−s·delay}, creep and
+    exact delay included, as identification reports it (``Identification.W_m``), and is first
+    converted by :func:`~pms.synthesis.model_error.design_model_error` (the creep's and the
+    Padé's error added; ``model_error`` on the result is the converted W_m). The plant becomes y = G (1 + W_m Δ_m) Γ(u) with G = G_e·G_v·G_m·Padé(delay)
     (:func:`~pms.synthesis.model_error.design_G`; the creep is left to W_m), ``P`` has the
     structure diag(Δ_u 1×1, Δ_m 1×1, Δ_P 3×2) (``blocks``). With ``cover`` (default) the D-K,
     reduction and polish run on ``P_synthesis``, where Δ_u and Δ_m are covered by one 1×1 block
@@ -353,6 +364,15 @@ def design_feedback(
     number (µ, where, γ), why a flag is False; with ``require_proof`` an unproven design raises
     :class:`pms.errors.DesignInfeasible` (the design is on the exception's ``design``).
 
+    K is always stable: a real right-half-plane pole slower than a tenth of the grid's lowest
+    frequency (an integral action's pole that a reduction left at +1e-4 rad/s) is mirrored, a
+    reduction with any other unstable pole scores µ = inf, and when no stable controller of
+    ``order`` states is left :class:`pms.errors.DesignInfeasible` says so with γ and µ. With a
+    model error, a delay whose Padé poles are > 100× faster than G's (a sub-sample delay, e.g.
+    the 0.19 µs identified on the paper bench) is left out of the synthesis plant and its
+    error |Padé − 1| added to the cover (SB10AD fails on the 11-decade spread otherwise; the
+    proof keeps the Padé in ``P``).
+
     Returns a :class:`FeedbackDesign` with ``K`` (reduced; u = K·(r − y), V per µm), ``K_full``,
     ``k_h``, ``w_u``, ``hysteresis`` (the whole sector), ``mu_peak`` (robust-performance µ of the
     reduced K on ``omega_check``), ``mu_peak_full``, ``gamma``, ``history``, ``margins`` (of
@@ -376,6 +396,14 @@ def design_feedback(
         W_m = as_statespace(model_error, "model_error")
         if W_m.ninputs != 1 or W_m.noutputs != 1:
             raise ValueError("model_error must be a SISO weight W_m(s)")
+        if model_error_base not in ("design", "model"):
+            raise ValueError(
+                f"model_error_base must be 'design' or 'model', got {model_error_base!r}"
+            )
+        if model_error_base == "model":  # the identification's: relative to G·e^{−s·delay}
+            if not simplify:
+                raise ValueError("model_error_base='model' needs simplify=True (design_G)")
+            W_m = as_statespace(design_model_error(model, W_m), "design W_m")
     else:
         G_design = G_full
         if simplify and hasattr(model, "G_ev"):

@@ -5,7 +5,11 @@ search is explicit: an upper bound is found by growing γ geometrically from a s
 (so an infeasible problem ends with a clear error instead of a long scan), then γ_opt is bracketed
 by bisection in log γ with SB10AD's "suboptimal controller only" mode (JOB = 4), and the returned
 controller is the suboptimal one at ``gamma_rel``·γ_opt: the optimal controller has poles that run
-off to infinity as γ → γ_opt, the suboptimal one does not.
+off to infinity as γ → γ_opt, the suboptimal one does not. A γ counts as feasible only when the
+controller SB10AD returns for it passes the check: F_l(P, K), closed here, is stable and its
+‖·‖∞ (SLICOT AB13DD) is at most γ·(1 + 1e-3). SB10AD can report success with a controller that
+meets neither on a badly scaled plant (eigenvalues over 11 decades: a sub-sample delay's Padé
+at 1.8e7 rad/s with an integral weight's pole at 1e-4 rad/s gave "γ = 2.03" for ‖·‖∞ = 330).
 
 Convention: P has inputs [w; u] and outputs [z; y] with the last ``ncon`` inputs and ``nmeas``
 outputs the control channels, and the loop is closed with u = K y (positive feedback, the LFT

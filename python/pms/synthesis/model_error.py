@@ -22,7 +22,14 @@ from scipy.optimize import least_squares
 from .dk import ScaleFit, _bounds, _logmag, fit_scale, freqresp
 from .hinf import as_statespace
 
-__all__ = ["delay_pade", "design_G", "fast_pade", "model_error_bound", "standin_model_error"]
+__all__ = [
+    "delay_pade",
+    "design_G",
+    "design_model_error",
+    "fast_pade",
+    "model_error_bound",
+    "standin_model_error",
+]
 
 
 def model_error_bound(
@@ -95,6 +102,28 @@ def design_G(model, pade_order: int = 2) -> control.StateSpace:
     if getattr(model, "delay", 0.0):
         g = g * delay_pade(model.delay, pade_order)
     return as_statespace(g, "design G")
+
+
+def design_model_error(model, W_m, *, order: int = 6, f_hz=None, pade_order: int = 2):
+    """A W_m relative to :func:`design_G` from one relative to the whole model.
+
+    Identification's W_m bounds |Ĝ/G − 1| with Ĝ = ``model.G()``·e^{−s·delay}: the creep and
+    the exact delay are in the model it is relative to, while the synthesis designs on
+    G_d = :func:`design_G` (no creep, a Padé for the delay). The stage is then
+    G_d · r · (1 + W_m Δ), r = G_c·e^{−s·delay}/Padé, i.e. G_d (1 + δ) with
+    |δ| ≤ |r − 1| + |r|·|W_m| on every frequency; that envelope (0.001 Hz – 10 MHz, 600 points,
+    the proof grid's range and beyond) is bounded by :func:`model_error_bound` (``order`` real
+    poles and zeros, margin 1). Returns the TransferFunction."""
+    f = np.logspace(-3, 7, 600) if f_hz is None else np.asarray(f_hz, float)
+    w = 2 * np.pi * f
+    W = as_statespace(W_m, "W_m")
+    if W.ninputs != 1 or W.noutputs != 1:
+        raise ValueError("W_m must be a SISO weight")
+    g_d = freqresp(design_G(model, pade_order), w)[:, 0, 0]
+    g_t = freqresp(as_statespace(model.G(), "model.G()"), w)[:, 0, 0]
+    r = g_t * np.exp(-1j * w * float(getattr(model, "delay", 0.0) or 0.0)) / g_d
+    env = np.abs(r - 1.0) + np.abs(r) * np.abs(freqresp(W, w)[:, 0, 0])
+    return model_error_bound(f, env, order=order, margin=1.0)
 
 
 def delay_pade(delay: float, pade_order: int = 2) -> control.TransferFunction:
