@@ -30,6 +30,7 @@ from pms.synthesis import (
 )
 from pms.synthesis.hinf import hinf, lft_lower
 from pms.synthesis.model_error import design_G, design_model_error, fast_pade
+from pms.synthesis.reduce import reduce_weighted
 from pms.synthesis.slicot import hinf_norm
 
 #: the identification's W_m on the paper bench (pms.identify.identify of default_bench(), seed 0)
@@ -135,3 +136,39 @@ def test_design_model_error_covers_creep_delay_and_the_given_w_m():
     assert np.all(wd[band] <= 1.1 * np.abs(wm[band]))
     with pytest.raises(ValueError, match="SISO"):
         design_model_error(model, control.ss(np.zeros((2, 2)), np.zeros((2, 1)), np.eye(2), 0))
+
+
+def _rand_stable_siso(n, seed):
+    rng = np.random.default_rng(seed)
+    poles = -np.geomspace(10.0, 1e4, n) * (1 + 0.1 * rng.random(n))
+    zeros = -np.geomspace(20.0, 2e4, n - 1)
+    return control.ss(control.zpk(zeros, poles, 1e4))
+
+
+def test_reduce_weighted_with_a_unit_weight_is_balanced_truncation():
+    """V = 1: Enns' method is plain balanced truncation, with its error bound
+    ‖K − K_r‖∞ ≤ 2 Σ of the truncated Hankel singular values (checked on a dense grid)."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    K = _rand_stable_siso(8, 0)
+    Kr = reduce_weighted(K, 4, control.ss([], [], [], [[1.0]]))
+    assert Kr.nstates == 4 and np.max(np.linalg.eigvals(np.asarray(Kr.A)).real) < 0
+    A, B, C = (np.asarray(x) for x in (K.A, K.B, K.C))
+    P = solve_continuous_lyapunov(A, -B @ B.T)
+    Q = solve_continuous_lyapunov(A.T, -C.T @ C)
+    hsv = np.sort(np.sqrt(np.abs(np.linalg.eigvals(P @ Q))))[::-1]
+    w = np.logspace(-1, 6, 2000)
+    err = np.abs(freqresp(K, w)[:, 0, 0] - freqresp(Kr, w)[:, 0, 0])
+    assert err.max() <= 2 * hsv[4:].sum() * (1 + 1e-6)
+    assert err.max() > 0.05 * hsv[4]  # it did truncate something
+
+
+def test_reduce_weighted_keeps_slow_modes_and_rejects_bad_input():
+    K = control.ss(control.tf([1.0, 50.0], [1.0, 1e-4]) * _rand_stable_siso(6, 1))
+    Kr = reduce_weighted(K, 3, control.ss(control.tf([1.0], [1e-3, 1.0])), keep_dc=True)
+    p = np.linalg.eigvals(np.asarray(Kr.A))
+    assert Kr.nstates == 3 and np.min(np.abs(p + 1e-4)) < 1e-9
+    with pytest.raises(ValueError, match="stable"):
+        reduce_weighted(K, 3, control.ss(control.tf([1.0], [1.0, -1.0])))
+    with pytest.raises(ValueError, match="order"):
+        reduce_weighted(K, -1, control.ss([], [], [], [[1.0]]))

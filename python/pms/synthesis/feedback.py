@@ -30,7 +30,7 @@ from .model_error import (
 )
 from .mu import mu_upper_bound
 from .polish import polish_controller, polish_statespace
-from .reduce import reduce
+from .reduce import reduce, reduce_weighted
 from .sector import HysteresisGain, hysteresis_gain
 from .weights import paper_w1, paper_w2, reference_weight
 
@@ -453,7 +453,7 @@ def design_feedback(
     t_dk = time.perf_counter()
     best: _Reduced | None = None
     for cand in _synthesise(Ps, method, omega, max_iter, d_orders, progress, sblocks, dk_options):
-        K, mu = _best_reduction(Ps, cand.K_full, order, omega, G_design, hg.k_h, fast_hz, sblocks)
+        K, mu = _best_reduction(Ps, cand.K_full, order, omega, G_syn, hg.k_h, fast_hz, sblocks)
         if best is None or mu.max() < best.mu.max():
             best = _Reduced(K, mu, cand)
     dk_seconds = time.perf_counter() - t_dk
@@ -739,8 +739,23 @@ def _best_reduction(P, K_full, order, omega, G, k_h, fast_hz, blocks=PIEZO_BLOCK
         for Kc in cands[-2:]:
             if Kc.nstates and np.any(np.asarray(Kc.D) != 0):
                 cands.append(control.ss(Kc.A, Kc.B, Kc.C, np.zeros_like(np.asarray(Kc.D))))
+    # the closed-loop weighted reduction: ‖k_h G S (K − K_r)‖∞ small keeps the loop stable,
+    # where plain balanced truncation can fail at every candidate (paper bench, identified
+    # W_m, 20 Hz design: all eight 7-state reductions of the 18-state K_full unstable)
+    try:
+        V = control.feedback(k_h * control.ss(G), control.ss(K_full))
+        for keep_dc in (False, True):
+            Kv = reduce_weighted(K_full, order, V, keep_dc=keep_dc)
+            cands.append(Kv)
+            if Kv.nstates and np.any(np.asarray(Kv.D) != 0):
+                cands.append(control.ss(Kv.A, Kv.B, Kv.C, np.zeros_like(np.asarray(Kv.D))))
+    except (ValueError, np.linalg.LinAlgError):
+        pass
     best, best_mu = None, None
     w_floor = float(np.min(omega))
+    # score on the grid plus 100 kHz – 10 MHz: µ tends to |w2(∞) K(∞)| there (S → 1), which a
+    # residualised feedthrough can push above the grid's peak (1.19 at 1 GHz on a 600 Hz design)
+    omega = np.sort(np.concatenate([omega, 2 * np.pi * np.logspace(5, 7, 5)]))
     for Kc in cands:
         Kc, _ = _mirror_slow_unstable_poles(Kc, w_floor)
         if _stable_loop(P, Kc) and _stable_K(Kc):
