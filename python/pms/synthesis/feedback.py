@@ -367,7 +367,8 @@ def design_feedback(
     K is always stable: a real right-half-plane pole slower than a tenth of the grid's lowest
     frequency (an integral action's pole that a reduction left at +1e-4 rad/s) is mirrored, a
     reduction with any other unstable pole scores µ = inf, and when no stable controller of
-    ``order`` states is left :class:`pms.errors.DesignInfeasible` says so with γ and µ. With a
+    ``order`` states that stabilises the nominal loop is left :class:`pms.errors.DesignInfeasible`
+    says so with γ and µ. With a
     model error, a delay whose Padé poles are > 100× faster than G's (a sub-sample delay, e.g.
     the 0.19 µs identified on the paper bench) is left out of the synthesis plant and its
     error |Padé − 1| added to the cover (SB10AD fails on the 11-decade spread otherwise; the
@@ -516,15 +517,16 @@ def design_feedback(
     # ---- the proof, on the independent dense grid
     notes = []
     loop_stable = _stable_loop(P, K)
-    if loop_stable:
-        mu_chk = closed_loop_mu(P, K, blocks, omega_proof)[0]
-        mu_rs = rs_mu(K, omega_proof, P)
-        mu_cov = closed_loop_mu(Ps, K, sblocks, omega_proof)[0] if W_c is not None else mu_chk
-    else:
-        mu_cov = np.full(len(omega_proof), np.inf)
-        mu_chk = np.full(len(omega_proof), np.inf)
-        mu_rs = np.full(len(omega_proof), np.inf)
-        notes.append("the nominal loop F_l(P, K) is unstable")
+    if not loop_stable:
+        # nor one that does not stabilise the nominal loop (every reduction failed)
+        raise DesignInfeasible(
+            f"design_feedback: no {order}-state controller stabilises the loop F_l(P, K) "
+            f"(γ = {gamma:.4f}, K_full µ = {mu_full:.4f}, K_full states {K_full.nstates}): "
+            "raise order"
+        )
+    mu_chk = closed_loop_mu(P, K, blocks, omega_proof)[0]
+    mu_rs = rs_mu(K, omega_proof, P)
+    mu_cov = closed_loop_mu(Ps, K, sblocks, omega_proof)[0] if W_c is not None else mu_chk
     mu_chk_peak, mu_rs_peak = float(mu_chk.max()), float(mu_rs.max())
     s_ref = None
     if reference_hz is not None:
@@ -739,31 +741,41 @@ def _best_reduction(P, K_full, order, omega, G, k_h, fast_hz, blocks=PIEZO_BLOCK
         for Kc in cands[-2:]:
             if Kc.nstates and np.any(np.asarray(Kc.D) != 0):
                 cands.append(control.ss(Kc.A, Kc.B, Kc.C, np.zeros_like(np.asarray(Kc.D))))
-    # the closed-loop weighted reduction: ‖k_h G S (K − K_r)‖∞ small keeps the loop stable,
-    # where plain balanced truncation can fail at every candidate (paper bench, identified
-    # W_m, 20 Hz design: all eight 7-state reductions of the 18-state K_full unstable)
-    try:
-        V = control.feedback(k_h * control.ss(G), control.ss(K_full))
-        for keep_dc in (False, True):
-            Kv = reduce_weighted(K_full, order, V, keep_dc=keep_dc)
-            cands.append(Kv)
-            if Kv.nstates and np.any(np.asarray(Kv.D) != 0):
-                cands.append(control.ss(Kv.A, Kv.B, Kv.C, np.zeros_like(np.asarray(Kv.D))))
-    except (ValueError, np.linalg.LinAlgError):
-        pass
-    best, best_mu = None, None
     w_floor = float(np.min(omega))
     # score on the grid plus 100 kHz – 10 MHz: µ tends to |w2(∞) K(∞)| there (S → 1), which a
     # residualised feedthrough can push above the grid's peak (1.19 at 1 GHz on a 600 Hz design)
     omega = np.sort(np.concatenate([omega, 2 * np.pi * np.logspace(5, 7, 5)]))
-    for Kc in cands:
-        Kc, _ = _mirror_slow_unstable_poles(Kc, w_floor)
-        if _stable_loop(P, Kc) and _stable_K(Kc):
-            mu = closed_loop_mu(P, Kc, blocks, omega)[0]
-        else:
-            mu = np.full(len(omega), np.inf)
-        if best is None or mu.max() < best_mu.max():
-            best, best_mu = Kc, mu
+
+    def pick(cands, best=None, best_mu=None):
+        for Kc in cands:
+            Kc, _ = _mirror_slow_unstable_poles(Kc, w_floor)
+            if _stable_loop(P, Kc) and _stable_K(Kc):
+                mu = closed_loop_mu(P, Kc, blocks, omega)[0]
+            else:
+                mu = np.full(len(omega), np.inf)
+            if best is None or mu.max() < best_mu.max():
+                best, best_mu = Kc, mu
+        return best, best_mu
+
+    best, best_mu = pick(cands)
+    if best is None or not np.isfinite(best_mu.max()):
+        # no plain reduction stabilises the loop: the closed-loop weighted one, ‖k_h G S
+        # (K − K_r)‖∞ small keeps it stable (paper bench, identified W_m, 20 Hz design: all
+        # eight 7-state reductions of the 18-state K_full were unstable; weighted: proof µ
+        # 0.789). Only as the fallback: where a plain one works, its polish ends lower (the
+        # weighted one sits next to K_full, a local minimum of the polish: 600 Hz paper model,
+        # 4 states, 1.79 against 1.41)
+        weighted = []
+        try:
+            V = control.feedback(k_h * control.ss(G), control.ss(K_full))
+            for keep_dc in (False, True):
+                Kv = reduce_weighted(K_full, order, V, keep_dc=keep_dc)
+                weighted.append(Kv)
+                if Kv.nstates and np.any(np.asarray(Kv.D) != 0):
+                    weighted.append(control.ss(Kv.A, Kv.B, Kv.C, np.zeros_like(np.asarray(Kv.D))))
+        except (ValueError, np.linalg.LinAlgError):
+            pass
+        best, best_mu = pick(weighted, best, best_mu)
     if best is None:
         raise DesignInfeasible(f"K_full cannot be reduced to {order} states")
     return best, best_mu
