@@ -17,13 +17,13 @@ import control
 import numpy as np
 import pms
 import pytest
-from pms.errors import DesignInfeasible
 from pms.synthesis import (
     design_feedback,
     freqresp,
     hysteresis_gain,
     model_error_bound,
     paper_w1,
+    paper_w1_rolloff,
     paper_w2,
     piezo_plant,
     reference_weight,
@@ -91,27 +91,29 @@ def test_hinf_norm_matches_the_peak_of_a_known_system():
 
 
 @pytest.mark.slow
-def test_identified_bench_600hz_design_with_w_m_has_a_stable_K(bench_like):
-    """The failing case end to end (reproduce's settings: order 8, structure polish): the K that
-    comes back is stable, its γ is the stand-in designs' (not 1.46 with a K of norm 173), and
-    µ on the proof grid is within 10 % of γ (measured: γ 1.24, µ 1.29; not proven with this
-    W_m, which is 5–25× loose, and the notes say so with the number)."""
-    try:
-        d = design_feedback(
-            bench_like,
-            reference_hz=600.0,
-            model_error=W_M_PAPER_BENCH,
-            structure_polish=True,
-            order=8,
-        )
-    except DesignInfeasible as err:  # allowed only with the numbers in the message
-        assert "γ =" in str(err) and "µ =" in str(err)
-        return
+def test_identified_bench_600hz_design_with_w_m_is_stable_and_proven(bench_like):
+    """The failing case end to end, with the identification's W_m taken as what it is
+    (relative to G·e^{−s·delay}: ``model_error_base="model"``) and the shipped 600 Hz settings
+    of benches/bench_robust.py: K stable (was: a pole at +0.0171 rad/s, µ 3.07), robust
+    performance proven on the independent grid (measured µ 0.838, γ 0.906; asserted < 0.88),
+    |S(j2π·600)| ≤ 0.05 (measured 0.019), the sampled loop stable from 2 % to 150 %."""
+    d = design_feedback(
+        bench_like,
+        model_error=W_M_PAPER_BENCH,
+        model_error_base="model",
+        w1=paper_w1_rolloff(100.0),
+        reference_hz=600.0,
+        reference_gain=20.0,
+        reference_zeta=0.001,
+        order=8,
+        structure_polish=True,
+        d_orders=(2,),
+        max_iter=10,
+        dk_options={"patience": 3},
+    )
     assert np.max(np.linalg.eigvals(np.asarray(d.K.A)).real) < 0
-    assert d.gamma < 2.5
-    assert d.mu_check_peak < 1.1 * d.gamma
-    if not d.robust_performance_proven:
-        assert any("µ =" in n for n in d.proof_notes)
+    assert d.robust_performance_proven and d.mu_check_peak < 0.88
+    assert d.S_at_reference <= 0.05 and d.sampled_gain_range_stable
 
 
 def test_design_model_error_covers_creep_delay_and_the_given_w_m():
