@@ -720,6 +720,10 @@ def _weighted_fit(K_start, K_full, G, k_h, omega):
     return control.ss(control.tf(numK, denK))
 
 
+#: the weighted reduction is tried when the best plain one's µ exceeds this × K_full's
+_WEIGHTED_IF = 1.25
+
+
 def _best_reduction(P, K_full, order, omega, G, k_h, fast_hz, blocks=PIEZO_BLOCKS):
     """Candidates: balanced truncation (DC-matched or plain) with and without fast-mode
     stripping, and their |T|-weighted refits, each with its real right-half-plane poles slower
@@ -758,13 +762,15 @@ def _best_reduction(P, K_full, order, omega, G, k_h, fast_hz, blocks=PIEZO_BLOCK
         return best, best_mu
 
     best, best_mu = pick(cands)
-    if best is None or not np.isfinite(best_mu.max()):
-        # no plain reduction stabilises the loop: the closed-loop weighted one, ‖k_h G S
-        # (K − K_r)‖∞ small keeps it stable (paper bench, identified W_m, 20 Hz design: all
-        # eight 7-state reductions of the 18-state K_full were unstable; weighted: proof µ
-        # 0.789). Only as the fallback: where a plain one works, its polish ends lower (the
-        # weighted one sits next to K_full, a local minimum of the polish: 600 Hz paper model,
-        # 4 states, 1.79 against 1.41)
+    mu_full = float(closed_loop_mu(P, K_full, blocks, omega, check_stability=False)[0].max())
+    if best is None or not best_mu.max() <= _WEIGHTED_IF * mu_full:
+        # no plain reduction stabilises the loop, or the best loses > 25 % of K_full's µ: the
+        # closed-loop weighted one, ‖k_h G S (K − K_r)‖∞ small keeps it stable and close
+        # (paper bench, identified W_m, 20 Hz design: all eight 7-state reductions of the
+        # 18-state K_full were unstable, weighted: proof µ 0.789; 600 Hz: plain 6.85 at 1 MHz
+        # from a feedthrough, weighted 0.898). Only then: where a plain one is close, its
+        # polish ends lower (the weighted one sits next to K_full, a local minimum of the
+        # polish: 600 Hz paper model, 4 states, 1.79 against 1.41)
         weighted = []
         try:
             V = control.feedback(k_h * control.ss(G), control.ss(K_full))
