@@ -232,7 +232,7 @@ def main() -> None:
         run_pms(name, a.repeats)
         if name == "aircraft":
             run_pms(name, 1, d_order=6)
-        if dkpy is not None:
+        if dkpy is not None and a.dkpy_repeats > 0:
             run_dkpy(name, a.dkpy_repeats, a.dkpy_iterations[list(CASES).index(name)])
     if a.piezo:
         piezo()
