@@ -146,10 +146,11 @@ REF = {
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("f_ref, mu_max", [(20.0, 0.83), (600.0, 0.93)])
+@pytest.mark.parametrize("f_ref, mu_max", [(20.0, 0.84), (600.0, 0.96)])
 def test_reference_aware_with_model_error_is_proven(model, W_m, f_ref, mu_max):
-    """≈ 2 min each under load. Achieved with the structure polish: 20 Hz µ 0.8074 (7 states;
-    0.855 without it), 600 Hz µ 0.9127 (8 states; without it 8 states gave 1.0245)."""
+    """≈ 2 min each under load. Achieved with the structure polish: 20 Hz µ 0.811 (7 states),
+    600 Hz µ 0.940 (8 states). (Before every SB10AD controller was checked against its γ the
+    D-K took another path: 0.8074 and 0.9127.)"""
     d = design_feedback(
         model,
         model_error=W_m,

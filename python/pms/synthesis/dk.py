@@ -359,6 +359,8 @@ class DKResult:
     iterations: int = 0
     seconds: float = 0.0
     stop_reason: str = ""
+    #: every D-K iterate's (µ peak, K), in order (a reduction may do better from a near-best one)
+    iterates: list = field(default_factory=list, repr=False)
 
 
 def stall_stop(best_mu, *, stall_tol: float, patience: int) -> bool:
@@ -515,8 +517,16 @@ def dk_iteration(
             peak = np.inf
         if best is None or peak < best.mu_peak:
             best = DKResult(
-                K=K, mu_peak=peak, gamma=res.gamma, mu=mu, d_scales=d, fits=fits, history=history
+                K=K,
+                mu_peak=peak,
+                gamma=res.gamma,
+                mu=mu,
+                d_scales=d,
+                fits=fits,
+                history=history,
+                iterates=best.iterates if best is not None else [],
             )
+        best.iterates.append((peak, K, res.gamma))
         entry = {
             "iteration": it,
             "gamma": res.gamma,

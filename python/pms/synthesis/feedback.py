@@ -143,6 +143,10 @@ class _Reduced:
     source: _Candidate
 
 
+#: D-K iterates besides the best that are reduced too, if their µ is within this factor
+_N_ITERATES, _ITERATE_SPREAD = 5, 1.2
+
+
 def _synthesise(
     P, method, omega, max_iter, d_orders, progress, blocks, dk_options=None
 ) -> list[_Candidate]:
@@ -172,6 +176,17 @@ def _synthesise(
             **(dk_options or {}),
         )
         out.append(_Candidate(res.K, res.gamma, res.history, res.mu_peak))
+        # the reduction is the weak link: the best iterate's K_full can reduce far worse than a
+        # near-best one (stand-in W_m, 600 Hz, 8 states: the best K_full, µ 0.944, reduced to
+        # 1.32 and ended at proof µ 0.979; with the five next-best iterates within 20 % reduced
+        # too, one with µ 1.085 reduced to 1.11 and ended at 0.940)
+        others = sorted(
+            (it for it in res.iterates if it[1] is not res.K and np.isfinite(it[0])),
+            key=lambda it: it[0],
+        )
+        for peak, K_it, g_it in others[:_N_ITERATES]:
+            if peak <= _ITERATE_SPREAD * res.mu_peak:
+                out.append(_Candidate(K_it, g_it, res.history, peak))
     return out
 
 
@@ -640,6 +655,10 @@ def _mirror_slow_unstable_poles(K, w_floor: float):
     return control.ss(A, K.B, K.C, K.D), moved
 
 
+#: SLSQP rounds of the structure polish (each ≈ 10–30 s on the piezo loop)
+_SP_ROUNDS = 2
+
+
 def _structure_polish(P, K, blocks, reference_hz, G_full, gains, model, k_h, fs, sgains, rs_mu):
     """``structure_polish`` of :func:`design_feedback`: (K, {"before": µ, "after": µ})."""
     w = np.logspace(np.log10(2 * np.pi * 1e-3), np.log10(2 * np.pi * 1e6), 450)
@@ -657,7 +676,7 @@ def _structure_polish(P, K, blocks, reference_hz, G_full, gains, model, k_h, fs,
     before = float(closed_loop_mu(P, K, blocks, w)[0].max())
     try:
         K, mu = polish_statespace(
-            P, K, blocks, w, nmeas=1, ncon=1, rounds=2, extra_stable=acceptable
+            P, K, blocks, w, nmeas=1, ncon=1, rounds=_SP_ROUNDS, extra_stable=acceptable
         )
     except ValueError:  # e.g. a defective controller A: keep K
         return K, {"before": before, "after": before}
