@@ -36,52 +36,29 @@ from pms.synthesis import (
     design_feedback,
     design_model_error,
     model_error_bound,
-    paper_w1_rolloff,
+    robust_design_options,
     standin_model_error,
 )
 
-#: the shipped settings of each design: every weight stated. All three use w1 =
-#: paper_w1_rolloff(100) (the paper's 350π/(s + 1e-4) times a 2nd-order Butterworth at 100 Hz),
-#: w2 = the paper's 0.1 (s + 1000π)/(s + 10000π), wr = 0.1, wn = 1e-4, d weight 1, the sector
-#: for excursions ≥ 25 % (w_u = 0.290 on the paper model) and W_m = the stand-in; every design
-#: ends with the polish on the true three-block structure (``structure_polish``). The reference
-#: term gain·2ζω_r s/(s² + 2ζω_r s + ω_r²) is added to w1 for the reference-aware designs.
-DESIGNS = {
-    "paper": {"order": 4, "structure_polish": True},
-    "ref20": {
-        "reference_hz": 20.0,
-        "reference_gain": 25.0,
-        "reference_zeta": 0.002,
-        "order": 7,
-        "structure_polish": True,
-        "d_orders": (2,),
-        "max_iter": 10,
-        "dk_options": {"patience": 3},
-    },
-    "ref600": {
-        "reference_hz": 600.0,
-        "reference_gain": 20.0,
-        "reference_zeta": 0.001,
-        "order": 8,  # with the structure polish; without it 10 were needed (8: µ 1.0245)
-        "structure_polish": True,
-        "d_orders": (2,),
-        "max_iter": 10,
-        "dk_options": {"patience": 3},
-    },
-}
+#: reference frequency of each design (None: the paper's weights)
+REFERENCE_HZ = {"paper": None, "ref20": 20.0, "ref600": 600.0}
+
+#: the shipped settings of each design (``pms.synthesis.ROBUST_DESIGNS``): every weight
+#: stated. All three use w1 = paper_w1_rolloff(100) (the paper's 350π/(s + 1e-4) times a
+#: 2nd-order Butterworth at 100 Hz), w2 = the paper's 0.1 (s + 1000π)/(s + 10000π), wr = 0.1,
+#: wn = 1e-4, d weight 1, the sector for excursions ≥ 25 % (w_u = 0.290 on the paper model);
+#: every design ends with the polish on the true three-block structure (``structure_polish``).
+#: The reference term gain·2ζω_r s/(s² + 2ζω_r s + ω_r²) is added to w1 for the
+#: reference-aware designs. The 600 Hz design needs 8 states with the structure polish.
+DESIGNS = {name: robust_design_options(ref) for name, ref in REFERENCE_HZ.items()}
 
 
 def options(name: str, order: int | None = None) -> dict:
     """design_feedback keywords of a shipped design (``order`` overrides its order)."""
-    opts = dict(DESIGNS[name])
-    opts["w1"] = paper_w1_rolloff(100.0)
+    opts = robust_design_options(REFERENCE_HZ[name])
     if order is not None:
         opts["order"] = order
     return opts
-
-
-#: reference frequency of each design (None: the paper's weights)
-REFERENCE_HZ = {"paper": None, "ref20": 20.0, "ref600": 600.0}
 
 
 def reproduce_options(name: str, order: int | None = None) -> dict:

@@ -174,3 +174,18 @@ def test_reduce_weighted_keeps_slow_modes_and_rejects_bad_input():
         reduce_weighted(K, 3, control.ss(control.tf([1.0], [1.0, -1.0])))
     with pytest.raises(ValueError, match="order"):
         reduce_weighted(K, -1, control.ss([], [], [], [[1.0]]))
+
+
+def test_robust_design_options_are_the_shipped_settings():
+    from pms.synthesis import ROBUST_DESIGNS, robust_design_options
+
+    o = robust_design_options(600)
+    assert o["reference_hz"] == 600.0 and o["order"] == 8 and o["structure_polish"]
+    assert o["reference_gain"] == 20.0 and o["d_orders"] == (2,)
+    w1 = np.abs(freqresp(control.ss(o["w1"]), 2 * np.pi * np.array([20.0, 1000.0]))[:, 0, 0])
+    assert w1[0] > 8.0 and w1[1] < 0.02  # the paper's 350π/s at 20 Hz, rolled off above 100 Hz
+    o["dk_options"]["patience"] = 99  # a copy: the table is not changed
+    assert ROBUST_DESIGNS[600.0]["dk_options"]["patience"] == 3
+    assert "reference_hz" not in robust_design_options(None)
+    with pytest.raises(ValueError, match="no robust design"):
+        robust_design_options(100.0)

@@ -17,7 +17,7 @@ python-control gives H∞ synthesis over SLICOT; the structured singular value a
 
 from .discrete import to_discrete
 from .dk import DKResult, closed_loop_mu, dk_iteration, fit_scale, freqresp
-from .feedback import FeedbackDesign, design_feedback
+from .feedback import ROBUST_DESIGNS, FeedbackDesign, design_feedback, robust_design_options
 from .hinf import HinfResult, hinf, lft_lower
 from .interconnection import PIEZO_BLOCKS, piezo_blocks, piezo_plant
 from .model_error import design_G, design_model_error, model_error_bound, standin_model_error
@@ -29,6 +29,7 @@ from .weights import paper_w1, paper_w1_rolloff, paper_w2, reference_weight
 
 __all__ = [
     "PIEZO_BLOCKS",
+    "ROBUST_DESIGNS",
     "DKResult",
     "FeedbackDesign",
     "HinfResult",
@@ -53,6 +54,7 @@ __all__ = [
     "polish_controller",
     "reduce",
     "reference_weight",
+    "robust_design_options",
     "standin_model_error",
     "to_discrete",
 ]

@@ -32,9 +32,53 @@ from .mu import mu_upper_bound
 from .polish import polish_controller, polish_statespace
 from .reduce import reduce, reduce_weighted
 from .sector import HysteresisGain, hysteresis_gain
-from .weights import paper_w1, paper_w2, reference_weight
+from .weights import paper_w1, paper_w1_rolloff, paper_w2, reference_weight
 
-__all__ = ["FeedbackDesign", "design_feedback"]
+__all__ = ["ROBUST_DESIGNS", "FeedbackDesign", "design_feedback", "robust_design_options"]
+
+
+#: The settings that prove robust performance with a model error W_m (benches/bench_robust.py
+#: ``DESIGNS``; on the identified paper bench with its own W_m, ``model_error_base="model"``:
+#: proof µ 0.85 / 0.79 / 0.90), by reference frequency (None: the paper's weights). Every one
+#: uses w1 = ``paper_w1_rolloff(100)`` and the polish on the true three-block structure.
+ROBUST_DESIGNS: dict = {
+    None: {"order": 4, "structure_polish": True},
+    20.0: {
+        "reference_gain": 25.0,
+        "reference_zeta": 0.002,
+        "order": 7,
+        "structure_polish": True,
+        "d_orders": (2,),
+        "max_iter": 10,
+        "dk_options": {"patience": 3},
+    },
+    600.0: {
+        "reference_gain": 20.0,
+        "reference_zeta": 0.001,
+        "order": 8,
+        "structure_polish": True,
+        "d_orders": (2,),
+        "max_iter": 10,
+        "dk_options": {"patience": 3},
+    },
+}
+
+
+def robust_design_options(reference_hz: float | None = None) -> dict:
+    """``design_feedback`` keywords of the robust design for ``reference_hz`` (None, 20 or 600
+    Hz; see :data:`ROBUST_DESIGNS`), ``w1`` and ``reference_hz`` included; add ``model_error``
+    (and ``model_error_base="model"`` for an identification's W_m)."""
+    key = None if reference_hz is None else float(reference_hz)
+    if key not in ROBUST_DESIGNS:
+        raise ValueError(
+            f"no robust design for reference_hz = {reference_hz!r}; there are "
+            f"{sorted(k for k in ROBUST_DESIGNS if k is not None)} Hz and None"
+        )
+    opts = {k: (dict(v) if isinstance(v, dict) else v) for k, v in ROBUST_DESIGNS[key].items()}
+    opts["w1"] = paper_w1_rolloff(100.0)
+    if key is not None:
+        opts["reference_hz"] = key
+    return opts
 
 
 @dataclass
