@@ -368,8 +368,9 @@ def design_feedback(
       sine, not a wide-band demand that would fight the 792 Hz resonance next to it. Robust
       performance against this weight is not reachable with ≤ 4 states: on the paper model
       with the stand-in W_m the reductions of K_full to 4 (600 Hz) or 4–5 (20 Hz) states do
-      not stabilise the loop; proven are 20 Hz with 7 states (µ 0.807 with
-      ``structure_polish``) and 600 Hz with 8 (µ 0.913; 10 without the structure polish). Discretise such a K with ``prewarp_hz`` =
+      not stabilise the loop; proven (:data:`ROBUST_DESIGNS`, ``structure_polish``) are 20 Hz
+      with 7 states (stand-in µ 0.811; identified paper bench with its own W_m 0.789) and
+      600 Hz with 8 (0.940; 0.898). Discretise such a K with ``prewarp_hz`` =
       reference_hz (Tustin moves 600 Hz by 2 Hz at 20 kHz otherwise, more than the band).
 
     The design uses ``model.G_ev()`` (no creep; the creep is a slow ≈10 % gain change with unity
