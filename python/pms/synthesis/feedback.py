@@ -720,12 +720,18 @@ def _structure_polish(P, K, blocks, reference_hz, G_full, gains, model, k_h, fs,
 
     before = float(closed_loop_mu(P, K, blocks, w)[0].max())
     try:
-        K, mu = polish_statespace(
+        Kp, _ = polish_statespace(
             P, K, blocks, w, nmeas=1, ncon=1, rounds=_SP_ROUNDS, extra_stable=acceptable
         )
     except ValueError:  # e.g. a defective controller A: keep K
         return K, {"before": before, "after": before}
-    return K, {"before": before, "after": float(mu.max())}
+    # judged by µ of the returned K's own closed loop: polish_statespace's reported µ can
+    # disagree with it (identified narrow_density, 600 Hz: reported 1.095, the K's own 12.13 at
+    # 0.001 Hz; left for polish.py to explain)
+    after = float(closed_loop_mu(P, Kp, blocks, w, check_stability=False)[0].max())
+    if not after < before:
+        return K, {"before": before, "after": before, "rejected": after}
+    return Kp, {"before": before, "after": after}
 
 
 def _feedback_stable(G, K, k: float) -> bool:
