@@ -146,10 +146,11 @@ REF = {
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("f_ref, mu_max", [(20.0, 0.83), (600.0, 0.93)])
+@pytest.mark.parametrize("f_ref, mu_max", [(20.0, 0.84), (600.0, 0.96)])
 def test_reference_aware_with_model_error_is_proven(model, W_m, f_ref, mu_max):
-    """≈ 2 min each under load. Achieved with the structure polish: 20 Hz µ 0.8074 (7 states;
-    0.855 without it), 600 Hz µ 0.9127 (8 states; without it 8 states gave 1.0245)."""
+    """≈ 2 min each under load. Achieved with the structure polish: 20 Hz µ 0.811 (7 states),
+    600 Hz µ 0.940 (8 states). (Before every SB10AD controller was checked against its γ the
+    D-K took another path: 0.8074 and 0.9127.)"""
     d = design_feedback(
         model,
         model_error=W_m,
@@ -171,8 +172,9 @@ def test_reference_aware_with_model_error_is_proven(model, W_m, f_ref, mu_max):
 @pytest.mark.slow
 def test_structure_polish_proves_the_paper_like_600hz_design():
     """The paper-like member's 600 Hz reference-aware design at 10 states: the cover-structure
-    design has proof µ 1.0129 (not proven); the polish on the true three-block P takes it to
-    0.8786 (≈ 2 min under load). Its log says what it gained on its own grid."""
+    design has µ 1.0024 on the polish's grid (not proven; 1.0129 before the SB10AD check); the
+    polish on the true three-block P takes it to 0.878 there and 0.8895 on the independent
+    grid (≈ 2 min under load). Its log says what it gained on its own grid."""
     stage = pms.benches.named()["paper_like"].stage
     f, e = standin_model_error(stage)
     W = model_error_bound(f, e, order=3)
@@ -187,9 +189,9 @@ def test_structure_polish_proves_the_paper_like_600hz_design():
         **{**REF[600.0], "order": 10},
     )
     sp = d.structure_polish_mu
-    assert sp["before"] == pytest.approx(1.0129, abs=5e-3)
-    assert sp["after"] < 0.90  # achieved 0.8743 on its grid
-    assert d.mu_check_peak < 0.90  # achieved 0.8786 on the independent grid
+    assert sp["before"] - sp["after"] > 0.1  # achieved 1.0024 → 0.8779
+    assert sp["after"] < 0.90  # achieved 0.8779 on its grid
+    assert d.mu_check_peak < 0.91  # achieved 0.8895 on the independent grid
     assert d.robust_performance_proven and d.robust_stability_proven
     assert d.S_at_reference <= 0.05 and d.sampled_gain_range_stable
     assert d.K.nstates == 10

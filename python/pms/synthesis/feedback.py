@@ -21,14 +21,64 @@ from pms.lti.analysis import loop_margins
 from .dk import check_omega, closed_loop_mu, dk_iteration, freqresp
 from .hinf import as_statespace, hinf, lft_lower
 from .interconnection import PIEZO_BLOCKS, piezo_blocks, piezo_plant
-from .model_error import design_G, model_error_bound
+from .model_error import (
+    delay_pade,
+    design_G,
+    design_model_error,
+    fast_pade,
+    model_error_bound,
+)
 from .mu import mu_upper_bound
 from .polish import polish_controller, polish_statespace
-from .reduce import reduce
+from .reduce import reduce, reduce_weighted
 from .sector import HysteresisGain, hysteresis_gain
-from .weights import paper_w1, paper_w2, reference_weight
+from .weights import paper_w1, paper_w1_rolloff, paper_w2, reference_weight
 
-__all__ = ["FeedbackDesign", "design_feedback"]
+__all__ = ["ROBUST_DESIGNS", "FeedbackDesign", "design_feedback", "robust_design_options"]
+
+
+#: The settings that prove robust performance with a model error W_m (benches/bench_robust.py
+#: ``DESIGNS``; on the identified paper bench with its own W_m, ``model_error_base="model"``:
+#: proof µ 0.85 / 0.79 / 0.90), by reference frequency (None: the paper's weights). Every one
+#: uses w1 = ``paper_w1_rolloff(100)`` and the polish on the true three-block structure.
+ROBUST_DESIGNS: dict = {
+    None: {"order": 4, "structure_polish": True},
+    20.0: {
+        "reference_gain": 25.0,
+        "reference_zeta": 0.002,
+        "order": 7,
+        "structure_polish": True,
+        "d_orders": (2,),
+        "max_iter": 10,
+        "dk_options": {"patience": 3},
+    },
+    600.0: {
+        "reference_gain": 20.0,
+        "reference_zeta": 0.001,
+        "order": 8,
+        "structure_polish": True,
+        "d_orders": (2,),
+        "max_iter": 10,
+        "dk_options": {"patience": 3},
+    },
+}
+
+
+def robust_design_options(reference_hz: float | None = None) -> dict:
+    """``design_feedback`` keywords of the robust design for ``reference_hz`` (None, 20 or 600
+    Hz; see :data:`ROBUST_DESIGNS`), ``w1`` and ``reference_hz`` included; add ``model_error``
+    (and ``model_error_base="model"`` for an identification's W_m)."""
+    key = None if reference_hz is None else float(reference_hz)
+    if key not in ROBUST_DESIGNS:
+        raise ValueError(
+            f"no robust design for reference_hz = {reference_hz!r}; there are "
+            f"{sorted(k for k in ROBUST_DESIGNS if k is not None)} Hz and None"
+        )
+    opts = {k: (dict(v) if isinstance(v, dict) else v) for k, v in ROBUST_DESIGNS[key].items()}
+    opts["w1"] = paper_w1_rolloff(100.0)
+    if key is not None:
+        opts["reference_hz"] = key
+    return opts
 
 
 @dataclass
@@ -137,6 +187,10 @@ class _Reduced:
     source: _Candidate
 
 
+#: D-K iterates besides the best that are reduced too, if their µ is within this factor
+_N_ITERATES, _ITERATE_SPREAD = 5, 1.2
+
+
 def _synthesise(
     P, method, omega, max_iter, d_orders, progress, blocks, dk_options=None
 ) -> list[_Candidate]:
@@ -166,6 +220,17 @@ def _synthesise(
             **(dk_options or {}),
         )
         out.append(_Candidate(res.K, res.gamma, res.history, res.mu_peak))
+        # the reduction is the weak link: the best iterate's K_full can reduce far worse than a
+        # near-best one (stand-in W_m, 600 Hz, 8 states: the best K_full, µ 0.944, reduced to
+        # 1.32 and ended at proof µ 0.979; with the five next-best iterates within 20 % reduced
+        # too, one with µ 1.085 reduced to 1.11 and ended at 0.940)
+        others = sorted(
+            (it for it in res.iterates if it[1] is not res.K and np.isfinite(it[0])),
+            key=lambda it: it[0],
+        )
+        for peak, K_it, g_it in others[:_N_ITERATES]:
+            if peak <= _ITERATE_SPREAD * res.mu_peak:
+                out.append(_Candidate(K_it, g_it, res.history, peak))
     return out
 
 
@@ -272,6 +337,7 @@ def design_feedback(
     cover: bool = True,
     dk_options: dict | None = None,
     structure_polish: bool = False,
+    model_error_base: str = "design",
 ) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -302,8 +368,9 @@ def design_feedback(
       sine, not a wide-band demand that would fight the 792 Hz resonance next to it. Robust
       performance against this weight is not reachable with ≤ 4 states: on the paper model
       with the stand-in W_m the reductions of K_full to 4 (600 Hz) or 4–5 (20 Hz) states do
-      not stabilise the loop; proven are 20 Hz with 7 states (µ 0.807 with
-      ``structure_polish``) and 600 Hz with 8 (µ 0.913; 10 without the structure polish). Discretise such a K with ``prewarp_hz`` =
+      not stabilise the loop; proven (:data:`ROBUST_DESIGNS`, ``structure_polish``) are 20 Hz
+      with 7 states (stand-in µ 0.811; identified paper bench with its own W_m 0.789) and
+      600 Hz with 8 (0.940; 0.898). Discretise such a K with ``prewarp_hz`` =
       reference_hz (Tustin moves 600 Hz by 2 Hz at 20 kHz otherwise, more than the band).
 
     The design uses ``model.G_ev()`` (no creep; the creep is a slow ≈10 % gain change with unity
@@ -326,7 +393,11 @@ def design_feedback(
 
     Model error (``model_error`` = W_m, a stable minimum-phase SISO weight bounding the relative
     error of the linear part, e.g. from :func:`~pms.synthesis.model_error_bound`; None keeps the
-    behaviour above): the plant becomes y = G (1 + W_m Δ_m) Γ(u) with G = G_e·G_v·G_m·Padé(delay)
+    behaviour above). With ``model_error_base="design"`` (default) W_m is relative to the G
+    designed on (below); with ``"model"`` it is relative to ``model.G()``·e^{−s·delay}, creep and
+    exact delay included, as identification reports it (``Identification.W_m``), and is first
+    converted by :func:`~pms.synthesis.model_error.design_model_error` (the creep's and the
+    Padé's error added; ``model_error`` on the result is the converted W_m). The plant becomes y = G (1 + W_m Δ_m) Γ(u) with G = G_e·G_v·G_m·Padé(delay)
     (:func:`~pms.synthesis.model_error.design_G`; the creep is left to W_m), ``P`` has the
     structure diag(Δ_u 1×1, Δ_m 1×1, Δ_P 3×2) (``blocks``). With ``cover`` (default) the D-K,
     reduction and polish run on ``P_synthesis``, where Δ_u and Δ_m are covered by one 1×1 block
@@ -353,6 +424,16 @@ def design_feedback(
     number (µ, where, γ), why a flag is False; with ``require_proof`` an unproven design raises
     :class:`pms.errors.DesignInfeasible` (the design is on the exception's ``design``).
 
+    K is always stable: a real right-half-plane pole slower than a tenth of the grid's lowest
+    frequency (an integral action's pole that a reduction left at +1e-4 rad/s) is mirrored, a
+    reduction with any other unstable pole scores µ = inf, and when no stable controller of
+    ``order`` states that stabilises the nominal loop is left :class:`pms.errors.DesignInfeasible`
+    says so with γ and µ. With a
+    model error, a delay whose Padé poles are > 100× faster than G's (a sub-sample delay, e.g.
+    the 0.19 µs identified on the paper bench) is left out of the synthesis plant and its
+    error |Padé − 1| added to the cover (SB10AD fails on the 11-decade spread otherwise; the
+    proof keeps the Padé in ``P``).
+
     Returns a :class:`FeedbackDesign` with ``K`` (reduced; u = K·(r − y), V per µm), ``K_full``,
     ``k_h``, ``w_u``, ``hysteresis`` (the whole sector), ``mu_peak`` (robust-performance µ of the
     reduced K on ``omega_check``), ``mu_peak_full``, ``gamma``, ``history``, ``margins`` (of
@@ -376,6 +457,14 @@ def design_feedback(
         W_m = as_statespace(model_error, "model_error")
         if W_m.ninputs != 1 or W_m.noutputs != 1:
             raise ValueError("model_error must be a SISO weight W_m(s)")
+        if model_error_base not in ("design", "model"):
+            raise ValueError(
+                f"model_error_base must be 'design' or 'model', got {model_error_base!r}"
+            )
+        if model_error_base == "model":  # the identification's: relative to G·e^{−s·delay}
+            if not simplify:
+                raise ValueError("model_error_base='model' needs simplify=True (design_G)")
+            W_m = as_statespace(design_model_error(model, W_m), "design W_m")
     else:
         G_design = G_full
         if simplify and hasattr(model, "G_ev"):
@@ -396,11 +485,21 @@ def design_feedback(
     # lies in that disc): D-K on two blocks converges (on three it does not), and the proof is
     # then done on the true three-block structure of P
     W_c = None
+    G_syn = G_design
     if W_m is not None and cover:
-        fc = np.logspace(-2, 5, 400)  # W_m and W_c are flat beyond (biproper fits)
+        # to 10 MHz: an identified W_m keeps rising to ~1 MHz (a delay-like error), and a cover
+        # that stops at 100 kHz left the proof µ 1.29 at 1 MHz (paper bench, 600 Hz)
+        fc = np.logspace(-2, 7, 500)  # W_m and W_c are flat beyond (biproper fits)
         wm_mag = np.abs(freqresp(W_m, 2 * np.pi * fc)[:, 0, 0])
+        if simplify and fast_pade(model):
+            # a sub-sample delay's Padé (poles decades above every mode) breaks SB10AD: the
+            # synthesis plant goes without it, and the cover takes its error: G·Padé·(1 + W_m Δ)
+            # = G (1 + δ) with |δ| ≤ |Padé − 1| + |W_m| (Padé is all-pass)
+            G_syn = as_statespace(model.G_ev() * model.G_m(), "G_e G_v G_m")
+            pade = delay_pade(model.delay)
+            wm_mag = wm_mag + np.abs(freqresp(pade, 2 * np.pi * fc)[:, 0, 0] - 1.0)
         W_c = model_error_bound(fc, hg.w_u + (1 + hg.w_u) * wm_mag, order=3, margin=1.0)
-        Ps, sblocks = piezo_plant(G_design, hg.k_h, W_c, w1_design, w2, wr, wn), PIEZO_BLOCKS
+        Ps, sblocks = piezo_plant(G_syn, hg.k_h, W_c, w1_design, w2, wr, wn), PIEZO_BLOCKS
     else:
         Ps, sblocks = P, blocks
     # three blocks make every µ evaluation ~10× dearer: polish on a thinner grid (the proof
@@ -415,7 +514,7 @@ def design_feedback(
     t_dk = time.perf_counter()
     best: _Reduced | None = None
     for cand in _synthesise(Ps, method, omega, max_iter, d_orders, progress, sblocks, dk_options):
-        K, mu = _best_reduction(Ps, cand.K_full, order, omega, G_design, hg.k_h, fast_hz, sblocks)
+        K, mu = _best_reduction(Ps, cand.K_full, order, omega, G_syn, hg.k_h, fast_hz, sblocks)
         if best is None or mu.max() < best.mu.max():
             best = _Reduced(K, mu, cand)
     dk_seconds = time.perf_counter() - t_dk
@@ -464,20 +563,30 @@ def design_feedback(
     mu_full = float(
         closed_loop_mu(Ps, K_full, sblocks, omega_check, check_stability=False)[0].max()
     )
+    if not _stable_K(K):
+        # never ship an unstable K: a stable loop with it is no controller the firmware runs
+        poles = np.linalg.eigvals(np.asarray(K.A, float))
+        bad = ", ".join(f"{p:.4g}" for p in poles[poles.real >= 0])
+        raise DesignInfeasible(
+            f"design_feedback: no stable {order}-state controller: K has right-half-plane "
+            f"pole(s) at {bad} rad/s (γ = {gamma:.4f}, µ = {float(mu.max()):.4f} on the "
+            f"polish grid, K_full µ = {mu_full:.4f}, K_full stable: {_stable_K(K_full)})"
+        )
     margins = loop_margins(G_full, K, hg.k_h)
     rs = [_feedback_stable(G_full, K, k) for k in gains]
     # ---- the proof, on the independent dense grid
     notes = []
     loop_stable = _stable_loop(P, K)
-    if loop_stable:
-        mu_chk = closed_loop_mu(P, K, blocks, omega_proof)[0]
-        mu_rs = rs_mu(K, omega_proof, P)
-        mu_cov = closed_loop_mu(Ps, K, sblocks, omega_proof)[0] if W_c is not None else mu_chk
-    else:
-        mu_cov = np.full(len(omega_proof), np.inf)
-        mu_chk = np.full(len(omega_proof), np.inf)
-        mu_rs = np.full(len(omega_proof), np.inf)
-        notes.append("the nominal loop F_l(P, K) is unstable")
+    if not loop_stable:
+        # nor one that does not stabilise the nominal loop (every reduction failed)
+        raise DesignInfeasible(
+            f"design_feedback: no {order}-state controller stabilises the loop F_l(P, K) "
+            f"(γ = {gamma:.4f}, K_full µ = {mu_full:.4f}, K_full states {K_full.nstates}): "
+            "raise order"
+        )
+    mu_chk = closed_loop_mu(P, K, blocks, omega_proof)[0]
+    mu_rs = rs_mu(K, omega_proof, P)
+    mu_cov = closed_loop_mu(Ps, K, sblocks, omega_proof)[0] if W_c is not None else mu_chk
     mu_chk_peak, mu_rs_peak = float(mu_chk.max()), float(mu_rs.max())
     s_ref = None
     if reference_hz is not None:
@@ -591,6 +700,10 @@ def _mirror_slow_unstable_poles(K, w_floor: float):
     return control.ss(A, K.B, K.C, K.D), moved
 
 
+#: SLSQP rounds of the structure polish (each ≈ 10–30 s on the piezo loop)
+_SP_ROUNDS = 2
+
+
 def _structure_polish(P, K, blocks, reference_hz, G_full, gains, model, k_h, fs, sgains, rs_mu):
     """``structure_polish`` of :func:`design_feedback`: (K, {"before": µ, "after": µ})."""
     w = np.logspace(np.log10(2 * np.pi * 1e-3), np.log10(2 * np.pi * 1e6), 450)
@@ -607,18 +720,29 @@ def _structure_polish(P, K, blocks, reference_hz, G_full, gains, model, k_h, fs,
 
     before = float(closed_loop_mu(P, K, blocks, w)[0].max())
     try:
-        K, mu = polish_statespace(
-            P, K, blocks, w, nmeas=1, ncon=1, rounds=2, extra_stable=acceptable
+        Kp, _ = polish_statespace(
+            P, K, blocks, w, nmeas=1, ncon=1, rounds=_SP_ROUNDS, extra_stable=acceptable
         )
     except ValueError:  # e.g. a defective controller A: keep K
         return K, {"before": before, "after": before}
-    return K, {"before": before, "after": float(mu.max())}
+    # judged by µ of the returned K's own closed loop: polish_statespace's reported µ can
+    # disagree with it (identified narrow_density, 600 Hz: reported 1.095, the K's own 12.13 at
+    # 0.001 Hz; left for polish.py to explain)
+    after = float(closed_loop_mu(P, Kp, blocks, w, check_stability=False)[0].max())
+    if not after < before:
+        return K, {"before": before, "after": before, "rejected": after}
+    return Kp, {"before": before, "after": after}
 
 
 def _feedback_stable(G, K, k: float) -> bool:
     """Closed-loop stability of u = K (r − y), y = k G u."""
     cl = control.feedback(k * control.ss(G) * control.ss(K), 1)
     return not cl.nstates or bool(np.max(np.linalg.eigvals(np.asarray(cl.A)).real) < 0)
+
+
+def _stable_K(K) -> bool:
+    """Every pole of K in the open left half plane (the Rust filters refuse any other K)."""
+    return not K.nstates or bool(np.max(np.linalg.eigvals(np.asarray(K.A, float)).real) < 0)
 
 
 def _stable_loop(P, K) -> bool:
@@ -666,11 +790,16 @@ def _weighted_fit(K_start, K_full, G, k_h, omega):
     return control.ss(control.tf(numK, denK))
 
 
+#: the weighted reduction is tried when the best plain one's µ exceeds this × K_full's
+_WEIGHTED_IF = 1.25
+
+
 def _best_reduction(P, K_full, order, omega, G, k_h, fast_hz, blocks=PIEZO_BLOCKS):
     """Candidates: balanced truncation (DC-matched or plain) with and without fast-mode
-    stripping, and their
-    |T|-weighted refits; the one with the smallest robust-performance µ on ``omega`` among those
-    giving a stable loop wins (µ = inf if none does)."""
+    stripping, and their |T|-weighted refits, each with its real right-half-plane poles slower
+    than the grid mirrored (:func:`_mirror_slow_unstable_poles`); the one with the smallest
+    robust-performance µ on ``omega`` among the stable controllers giving a stable loop wins
+    (µ = inf if none does)."""
     cands = []
     for fh, keep_dc in ((fast_hz, True), (None, True), (fast_hz, False), (None, False)):
         try:
@@ -686,14 +815,43 @@ def _best_reduction(P, K_full, order, omega, G, k_h, fast_hz, blocks=PIEZO_BLOCK
         for Kc in cands[-2:]:
             if Kc.nstates and np.any(np.asarray(Kc.D) != 0):
                 cands.append(control.ss(Kc.A, Kc.B, Kc.C, np.zeros_like(np.asarray(Kc.D))))
-    best, best_mu = None, None
-    for Kc in cands:
-        if _stable_loop(P, Kc):
-            mu = closed_loop_mu(P, Kc, blocks, omega)[0]
-        else:
-            mu = np.full(len(omega), np.inf)
-        if best is None or mu.max() < best_mu.max():
-            best, best_mu = Kc, mu
+    w_floor = float(np.min(omega))
+    # score on the grid plus 100 kHz – 10 MHz: µ tends to |w2(∞) K(∞)| there (S → 1), which a
+    # residualised feedthrough can push above the grid's peak (1.19 at 1 GHz on a 600 Hz design)
+    omega = np.sort(np.concatenate([omega, 2 * np.pi * np.logspace(5, 7, 5)]))
+
+    def pick(cands, best=None, best_mu=None):
+        for Kc in cands:
+            Kc, _ = _mirror_slow_unstable_poles(Kc, w_floor)
+            if _stable_loop(P, Kc) and _stable_K(Kc):
+                mu = closed_loop_mu(P, Kc, blocks, omega)[0]
+            else:
+                mu = np.full(len(omega), np.inf)
+            if best is None or mu.max() < best_mu.max():
+                best, best_mu = Kc, mu
+        return best, best_mu
+
+    best, best_mu = pick(cands)
+    mu_full = float(closed_loop_mu(P, K_full, blocks, omega, check_stability=False)[0].max())
+    if best is None or not best_mu.max() <= _WEIGHTED_IF * mu_full:
+        # no plain reduction stabilises the loop, or the best loses > 25 % of K_full's µ: the
+        # closed-loop weighted one, ‖k_h G S (K − K_r)‖∞ small keeps it stable and close
+        # (paper bench, identified W_m, 20 Hz design: all eight 7-state reductions of the
+        # 18-state K_full were unstable, weighted: proof µ 0.789; 600 Hz: plain 6.85 at 1 MHz
+        # from a feedthrough, weighted 0.898). Only then: where a plain one is close, its
+        # polish ends lower (the weighted one sits next to K_full, a local minimum of the
+        # polish: 600 Hz paper model, 4 states, 1.79 against 1.41)
+        weighted = []
+        try:
+            V = control.feedback(k_h * control.ss(G), control.ss(K_full))
+            for keep_dc in (False, True):
+                Kv = reduce_weighted(K_full, order, V, keep_dc=keep_dc)
+                weighted.append(Kv)
+                if Kv.nstates and np.any(np.asarray(Kv.D) != 0):
+                    weighted.append(control.ss(Kv.A, Kv.B, Kv.C, np.zeros_like(np.asarray(Kv.D))))
+        except (ValueError, np.linalg.LinAlgError):
+            pass
+        best, best_mu = pick(weighted, best, best_mu)
     if best is None:
         raise DesignInfeasible(f"K_full cannot be reduced to {order} states")
     return best, best_mu
