@@ -12,14 +12,13 @@ controller states and times. Two sources of W_m:
   paper bench, ``default_bench()``) or a named member, read from ``--cache`` DIR
   (``c_NAME.ident.pkl`` / ``NAME.ident.pkl``: a pickled ``Identification`` or a dict with
   ``model`` and ``W_m``) or identified and stored there; ``LABEL=PATH`` reads a pickle.
-  ``--settings reproduce`` designs exactly as ``reproduce(model_error=True)`` does (its
-  weights, D-K, ``structure_polish`` and the orders ``ROBUST_ORDERS``); ``bench`` (default)
-  with this file's ``DESIGNS``.
+  The designs use ``pms.synthesis.ROBUST_DESIGNS``, which ``reproduce(model_error=True)``
+  uses too (``--settings plain``: the same orders with the paper's w1 and no D-K options).
 
     OPENBLAS_NUM_THREADS=1 PYTHONPATH=python python benches/bench_robust.py [--members a,b]
         [--designs paper,ref20,ref600] [--order N]
     OPENBLAS_NUM_THREADS=1 PYTHONPATH=python python benches/bench_robust.py \
-        --identified paper,narrow_density,delay_2_mode --cache /tmp/me --settings reproduce
+        --identified paper,narrow_density,delay_2_mode --cache /tmp/me --settings bench
 """
 
 from __future__ import annotations
@@ -61,14 +60,13 @@ def options(name: str, order: int | None = None) -> dict:
     return opts
 
 
-def reproduce_options(name: str, order: int | None = None) -> dict:
-    """design_feedback keywords of ``reproduce(model_error=True)``'s design ``name`` (its
-    defaults: method "dk", the paper's w1, reference gain 25 / ζ 0.002, the structure polish,
-    the orders of ``ROBUST_ORDERS``); the W_m is passed separately."""
-    from pms.paper.reproduce import ROBUST_ORDERS
-
+def plain_options(name: str, order: int | None = None) -> dict:
+    """design_feedback keywords with only the robust designs' orders and the structure polish
+    (the paper's w1, reference gain 25 / ζ 0.002): what reproduce(model_error=True) used before
+    it took ROBUST_DESIGNS; the W_m is passed separately."""
     ref = REFERENCE_HZ[name]
-    opts = {"method": "dk", "structure_polish": True, "order": ROBUST_ORDERS.get(ref, 4)}
+    base = {None: 4, 20.0: 7, 600.0: 8}
+    opts = {"method": "dk", "structure_polish": True, "order": base.get(ref, 4)}
     if ref is not None:
         opts["reference_hz"] = ref
     if order is not None:
@@ -101,7 +99,7 @@ def run(model, label: str, designs, order: int | None, W_m=None, settings="bench
         )
     for name in designs:
         t0 = time.perf_counter()
-        opts = reproduce_options(name, order) if settings == "reproduce" else options(name, order)
+        opts = plain_options(name, order) if settings == "plain" else options(name, order)
         try:
             d = design_feedback(model, model_error=W_m, model_error_base=base, **opts)
         except DesignInfeasible as err:
@@ -214,7 +212,7 @@ def main() -> None:
         help="comma-separated: paper, member names or LABEL=PATH (identified model and W_m)",
     )
     ap.add_argument("--cache", type=Path, default=None, help="identification cache directory")
-    ap.add_argument("--settings", choices=("bench", "reproduce"), default="bench")
+    ap.add_argument("--settings", choices=("bench", "plain"), default="bench")
     a = ap.parse_args()
     designs = [x for x in a.designs.split(",") if x]
     if a.identified:

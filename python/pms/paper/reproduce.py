@@ -88,10 +88,6 @@ class Report:
         return str(self.bench.get("name", "bench"))
 
 
-#: K orders of the designs with the identified model error (``model_error=True``), by reference
-#: frequency (None: the paper's weights): the fewest that prove µ < 1 on the paper model.
-ROBUST_ORDERS: dict[float | None, int] = {None: 4, 20.0: 7, 600.0: 8}
-
 #: Trials of the learning rows (the issue's budget: ≤ 20).
 LEARNING_TRIALS = 20
 
@@ -181,11 +177,11 @@ def reproduce(
         K, ``design_composite(reject_tones_hz=)``; why not the outer loop: ``_make_controller``);
         a loop that cannot take them (``DesignInfeasible``) runs without, and the run says so.
     model_error: design every H∞ feedback against the identification's own error bound W_m
-        as a multiplicative uncertainty block (besides the hysteresis sector); the report
-        then says whether robust performance is proven with it. Not yet reliable (so not on
-        the command line): on the paper bench the 600 Hz design (order 8) comes out with a
-        pole of K at +0.0171 rad/s and µ 3.07, which ``design_composite`` refuses
-        (DesignInfeasible naming the pole).
+        as a multiplicative uncertainty block besides the hysteresis sector, with the settings
+        that prove µ < 1 with it (``synthesis.robust_design_options``); the designs table says
+        whether robust performance is proven. A design that is infeasible with W_m
+        (``DesignInfeasible``, γ and µ in the message) is made without it, and the table says
+        so. Each such design takes ~0.5–2 min here.
     identify: True or None (default) — design on ``identify_model`` of the bench; False —
         design on the nominal paper model.
     method: the feedback synthesis ("dk" = D-K iteration, the paper; "mixsyn" = one H∞
@@ -205,11 +201,13 @@ def reproduce(
     model, model_note, ident_info, ident = _design_model(bench, fs, seed, identify, say)
     syn_opts = dict(synthesis_options or {})
     if model_error and ident is not None and getattr(ident, "W_m", None) is not None:
-        # the identification's bound on its own linear-part error goes into the structure;
-        # the final K polished on that three-block structure (what proves the designs of
-        # benches/bench_robust.py)
+        # the identification's bound on its own error (relative to G·e^{−s·delay}, creep
+        # included: model_error_base="model") goes into the structure, with the settings that
+        # prove µ < 1 with it (synthesis.robust_design_options: orders 4 / 7 / 8, the polish
+        # on the three-block structure)
         syn_opts.setdefault("model_error", ident.W_m)
-        syn_opts.setdefault("structure_polish", True)
+        syn_opts.setdefault("model_error_base", "model")
+    robust_notes: dict[float | None, str] = {}
 
     dist = getattr(ident, "disturbance", None)
     tones = tuple(f for f, _, _ in dist.tones) if (reject_tones and dist is not None) else ()
@@ -225,13 +223,24 @@ def reproduce(
             )
             say(f"designing the H∞ feedback ({method}, {what}) ...")
             opts = dict(syn_opts)
-            if "model_error" in opts and "order" not in opts:
-                # µ < 1 with the model error needs these K orders (benches/bench_robust.py:
-                # 4 states give µ = ∞ or an unstable reduction for the reference-aware ones)
-                opts["order"] = ROBUST_ORDERS.get(reference_hz, ROBUST_ORDERS[None])
-            feedback_cache[reference_hz] = synthesis.design_feedback(
-                model, method=method, reference_hz=reference_hz, **opts
-            )
+            if "model_error" in opts:
+                robust = synthesis.robust_design_options(reference_hz)
+                robust.pop("reference_hz", None)
+                opts = {**robust, **opts}
+            try:
+                feedback_cache[reference_hz] = synthesis.design_feedback(
+                    model, method=method, reference_hz=reference_hz, **opts
+                )
+            except DesignInfeasible as exc:
+                if "model_error" not in opts:
+                    raise
+                # said, and in the designs table: this feedback is designed without W_m
+                robust_notes[reference_hz] = f"with W_m: {exc}"
+                say(f"  note: {what} infeasible with the model error ({exc}); designed without")
+                plain = {k: v for k, v in syn_opts.items() if not k.startswith("model_error")}
+                feedback_cache[reference_hz] = synthesis.design_feedback(
+                    model, method=method, reference_hz=reference_hz, **plain
+                )
         return feedback_cache[reference_hz]
 
     def ff(sc: Scenario) -> FeedforwardDesign:
@@ -285,6 +294,8 @@ def reproduce(
             rows.append(score(res, sc.name))
             summary = ctrl.summary()
             summary["F_gain_at_scenario"] = float(ctrl.prefilter_gain(sc.reference_hz)[0])
+            if ctrl.feedback_design is not None and ctrl.reference_hz in robust_notes:
+                summary["model_error_refused"] = robust_notes[ctrl.reference_hz]
             designs[f"{sc.name}/{name}"] = summary
             if name in ("composite", "pid_notch") and sc.name == "sine600":
                 sens["H∞, paper weights" if name == "composite" else "PID + notch"] = ctrl
