@@ -58,13 +58,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="skip the learning-control rows (20 ILC trials per scenario and a raster)",
     )
-    p.add_argument(
-        "--model-error",
-        action="store_true",
-        help="design every H∞ feedback against the identification's own error bound W_m as well "
-        "as the hysteresis sector (robust settings; 0.5-2 min per design); the designs table "
-        "says whether robust performance is proven",
-    )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument(
         "--jobs",
@@ -99,7 +92,6 @@ def run(args: argparse.Namespace) -> int:
             progress=progress,
             jobs=args.jobs,
             learning=not args.no_learning,
-            model_error=args.model_error,
         )
     except ValueError as exc:  # pms.errors derive from ValueError (identification included)
         print(f"pms reproduce: error: {type(exc).__name__}: {exc}", file=sys.stderr)

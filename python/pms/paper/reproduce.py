@@ -181,7 +181,11 @@ def reproduce(
         that prove µ < 1 with it (``synthesis.robust_design_options``); the designs table says
         whether robust performance is proven. A design that is infeasible with W_m
         (``DesignInfeasible``, γ and µ in the message) is made without it, and the table says
-        so. Each such design takes ~0.5–2 min here.
+        so. Each such design takes ~0.5–2 min here. Not on the command line: on the paper bench
+        every design is proven with W_m (µ 0.69 / 0.67 / 0.76), but the 8-state 600 Hz K in the
+        outer loop locks at the amplifier limit after the sine's start-up saturation (42.8 µm
+        RMS): the conditional-integration anti-windup freezes its 600 Hz mode mid-rotation.
+        Without anti-windup 0.026 µm, in the inner loop 0.004.
     identify: True or None (default) — design on ``identify_model`` of the bench; False —
         design on the nominal paper model.
     method: the feedback synthesis ("dk" = D-K iteration, the paper; "mixsyn" = one H∞
