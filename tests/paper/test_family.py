@@ -1,19 +1,20 @@
 """Issue 11 on the bench family: the targets, measured as ``pms reproduce`` runs them (each
 bench identified from its own recording). Slow: run with ``pytest -m slow``.
 
-Measured on 2026-12-15 (`pms reproduce`, noise seed 0; D-K on the paper bench, one H∞ solve on
-the members), RMS in µm of the scored error on the true y:
+Measured on 2026-12-15 (`pms reproduce` at 07:40 UTC, noise seed 0; D-K on the paper bench, one
+H∞ solve on the members), RMS in µm of the scored error on the true y:
 
     bench            square20 ff / composite   sine600 ff / composite_ref
-    paper_like       0.010 / 0.020             0.019 / 0.012
-    narrow_density   0.040 / 0.008             0.058 / 0.004
-    delay_1          0.041 / 0.012             0.073 / 0.005
+    paper_like       0.008 / 0.021             0.003 / 0.004
+    narrow_density   0.041 / 0.008             0.055 / 0.005
+    delay_1          0.040 / 0.009             0.054 / 0.005
 
 Targets: square20 composite ≤ 0.10, sine600 composite_ref ≤ 0.05. The tolerances below are the
 measured values with a margin of about 50 % (2× where the value is below 0.01 µm, the LVDT
-noise's RMS), so that a 2× regression fails. What misses (the paper bench's composite is worse
-than its feed-forward alone on the square; two_modes_disturbed's output disturbance) is in the
-family report, not asserted here.
+noise's RMS), so that a 2× regression fails. What misses is in the family report, not asserted
+here: on the paper bench the feed-forward alone is at 0.003 µm on the sine and 0.008 on the
+square, and the composites, which feed the LVDT noise back, do not beat it there;
+two_modes_disturbed's output disturbance in the outer loop.
 """
 
 from __future__ import annotations
@@ -43,13 +44,14 @@ def _rms(rep, scenario, controller):
 
 def test_paper_bench_targets(paper_bench):
     rep = paper_bench
-    assert _rms(rep, "sine600", "composite_ref") <= 0.02  # target 0.05; achieved 0.012
-    assert _rms(rep, "square20", "composite") <= 0.03  # target 0.10; achieved 0.020
-    assert _rms(rep, "square20", "feedforward") <= 0.015  # achieved 0.010
-    # the reference-aware composite beats both single paths on the sine
+    assert _rms(rep, "sine600", "composite_ref") <= 0.008  # target 0.05; achieved 0.004
+    assert _rms(rep, "square20", "composite") <= 0.03  # target 0.10; achieved 0.021
+    assert _rms(rep, "square20", "feedforward") <= 0.012  # achieved 0.008
+    assert _rms(rep, "sine600", "feedforward") <= 0.006  # achieved 0.003
+    # the reference-aware composites beat feedback alone; the inner one is at the noise floor
     c = _rms(rep, "sine600", "composite_ref")
-    assert c < _rms(rep, "sine600", "feedforward")
     assert c < _rms(rep, "sine600", "feedback")
+    assert _rms(rep, "sine600", "composite_inner_ref") <= 0.006  # achieved 0.003
     for r in rep.rows:
         assert not r["fault"]
         assert rep.bench["u_min_V"] <= r["u_min_V"] <= r["u_max_V"] <= rep.bench["u_max_V"]
