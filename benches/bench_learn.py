@@ -97,7 +97,7 @@ def identified(name: str, bench, cache: Path | None):
 
 def run_rc(design, bench, model, w_m, seed, periods=40, **kw):
     if design.info.get("tones_rejected_hz"):
-        # design_repetitive refuses a loop with resonant tone terms: the same design without
+        # design_repetitive refuses a loop with resonant tone terms: the same design without them
         design = design_composite(
             design.model,
             FS,

@@ -393,6 +393,8 @@ def _make_controller(
     the tone comes back as sidebands at f ± 2 f_scan. Measured (mixsyn designs, µm): the
     inner square 0.059 → 0.017 (held-out seed 101), 0.090 → 0.033 (two_modes_disturbed); the
     outer square 0.155 → 0.310 (seed 101), feedback alone 4.38 → 5.45 (two_modes_disturbed)."""
+    if name.startswith("composite_inner"):
+        common = {**common, "reject_tones_hz": tones or None}
     if name == "feedforward":
         ctrl = design_composite(model, fs, feedback=None, **common)
     elif name == "feedback":
@@ -401,23 +403,7 @@ def _make_controller(
         ctrl = design_composite(
             model, fs, feedforward=False, feedback="pid_notch", feedback_design=pid, **common
         )
-    else:
-        inner = name.startswith("composite_inner")
-        kw = {**common, "reject_tones_hz": (tones or None) if inner else None}
-        ctrl = _make_composite(name, model, fs, sc, kw, hinf)
-    ctrl.name = name
-    return ctrl
-
-
-def _make_composite(
-    name: str,
-    model: Any,
-    fs: float,
-    sc: Scenario,
-    common: dict[str, Any],
-    hinf: Callable[[float | None], Any],
-) -> CompositeDesign:
-    if name == "composite":
+    elif name == "composite":
         ctrl = design_composite(model, fs, feedback_design=hinf(None), **common)
     elif name == "composite_inner":
         ctrl = design_composite(model, fs, variant="inner", feedback_design=hinf(None), **common)
@@ -440,6 +426,7 @@ def _make_composite(
         )
     else:
         raise ValueError(f"unknown controller {name!r}")
+    ctrl.name = name
     return ctrl
 
 
