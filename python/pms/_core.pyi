@@ -392,7 +392,7 @@ def closed_loop(
     """
 
 class RepetitiveController:
-    """c[j] (µm) for r_cmd[j] = r[j] + c[j], a table of `period` samples indexed by the phase j mod N, refreshed once per period: c[j] = Σ q[|m|]·(c + gain·e[· + lead])[j − N + m]. `taps` = q[0..=M] (half of the symmetric Q), `ahead` = the composite's preview; needs ahead + M + lead + 1 ≤ period. `step(e)` learns the error of command index k and returns the correction of index k + 1 + ahead.
+    """c[j] (µm) for r_cmd[j] = r[j] + c[j], a table of `period` samples indexed by the phase j mod N, refreshed once per period: c[j] = Σ q[|m|]·(c + gain·e[· + lead])[j − N + m]. `taps` = q[0..=M] (half of the symmetric Q), `ahead` = the composite's preview; needs ahead + M + lead + 1 ≤ period. `step(e)` learns the error of command index k and returns the correction of index k + 1 + ahead. `guard` (≥ 1, inf = off): a period of commands whose error RMS exceeds guard × the best period's puts the best period's table back, halves the relaxation weight a (c ← (1 − a)·c + a·Q(c + gain·e)) and holds the table for one period.
 
     Repetitive control table: c[j] (µm) for r_cmd[j] = r[j] + c[j], indexed by j mod period,
     each entry refreshed once per period, c[j] = Σ q[|m|]·(c + gain·e[· + lead])[j − N + m]
@@ -456,8 +456,8 @@ class RepetitiveController:
         """The guard ratio (inf: off)."""
     @property
     def weight(self) -> float:
-        """The relaxation weight a (c ← (1 − a)·c + a·Q(c + gain·e)): 1, halved at each guard
-        trip since the last reset."""
+        """The relaxation weight a in use (c ← (1 − a)·c + a·Q(c + gain·e)): 1, halved at each
+        guard trip since the last reset."""
     @property
     def trips(self) -> int:
         """Periods that tripped the guard since the last reset."""
