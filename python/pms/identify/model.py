@@ -29,7 +29,7 @@ The fits, in order (``Identification.reasons`` says what was chosen and why):
 * the output disturbance (:mod:`pms.identify.disturbance`: a step in the first rest, tones in
   the creep hold) is estimated and subtracted from the whole record;
 * a first linear fit from u (biased by the minor loops; only a start), then the creep with
-  2-6 pairs, the fewest whose held-out down-step error is within 1.05× of the best;
+  2-6 pairs, the fewest whose held-out down-step error is within 1.05× of the best + 0.002 %;
 * alternation (:mod:`pms.identify.joint`): Γ̂ on a fine grid (200 cells, 0.7 V for the
   default range) through a low-dimensional density (:mod:`pms.identify.density`: ≈ 370
   hat functions, fine in relay width near the diagonal, coarse away), by NNLS on the reversal
@@ -105,6 +105,11 @@ SLOW_FACTOR = 20
 #: Creep pairs: the fewest whose held-out error is within this factor of the best (a pair too
 #: few leaves a slow drift that biases Γ̂'s offset by 0.2 µm on two_modes_disturbed).
 _CREEP_SLACK = 1.05
+#: ... plus this absolute floor (relative error: 0.002 %), so that pairs that differ by noise
+#: alone do not count. It lets 2 pairs through on held-out seed 113, whose stage has 3
+#: (> 50 Hz 2.08 %, NRMSE 0.38 %, W_m 2.24× under; with 3 pairs every target holds): kept, and
+#: said, rather than retuned on a held-out seed.
+_CREEP_FLOOR = 2e-5
 _FAST_ROWS = False
 _WM_MARGIN = 1.5
 #: W_m's windows hold this many held-out lines at least: below ~30 Hz a ±30 % window holds one
@@ -659,10 +664,12 @@ def fit_recording(
         if not tried:
             c1 = cr(lin0, 3)  # raises the reason
         best = min(v.validation_error for _, v in tried)
-        k1, c1 = next((k, v) for k, v in tried if v.validation_error <= _CREEP_SLACK * best + 2e-5)
+        limit = _CREEP_SLACK * best + _CREEP_FLOOR
+        k1, c1 = next((k, v) for k, v in tried if v.validation_error <= limit)
         reasons.append(
             f"creep: {k1} pairs, the fewest whose held-out down-step error "
             f"({100 * c1.validation_error:.4f} %) is within {_CREEP_SLACK:g}× of the best "
+            f"+ {100 * _CREEP_FLOOR:g} % "
             "(" + ", ".join(f"{k}: {100 * v.validation_error:.4f} %" for k, v in tried) + ")"
         )
     else:
