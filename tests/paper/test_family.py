@@ -87,12 +87,13 @@ def disturbed():
 def test_identified_tones_are_rejected_by_the_inner_composites(disturbed):
     """two_modes_disturbed (0.2 µm at 120 Hz, 0.05 µm at 73 Hz, a 0.5 µm step): the inner
     composites get a resonant term at each identified tone. Square RMS(F r − y), µm: 0.090
-    (inner) / 0.101 (inner_ref) without them, 0.033 / 0.033 with (bound 0.05, 50 % margin). The
-    paper's outer loop stays at 0.20 (it gets none: see the README's disturbance section)."""
+    (inner) / 0.101 (inner_ref) without them, 0.021 / 0.017 with (0.033 / 0.033 with the
+    identification before its high-frequency record); bound 0.035, 1.7× the larger. The paper's
+    outer loop stays at 0.19 (it gets none: see the README's disturbance section)."""
     rep = disturbed
     for name in ("composite_inner", "composite_inner_ref"):
         info = rep.designs[f"square20/{name}"]
         assert sorted(round(f) for f in info["tones_rejected_hz"]) == [73, 120]
         assert max(info["S_at_tones_after"]) < 0.05
-        assert _rms(rep, "square20", name) <= 0.05
+        assert _rms(rep, "square20", name) <= 0.035
     assert "tones_rejected_hz" not in rep.designs["square20/composite"]
