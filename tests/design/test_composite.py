@@ -27,13 +27,6 @@ def bench():
 
 
 @pytest.fixture(scope="module")
-def paper_feedback(model):
-    from pms import synthesis
-
-    return synthesis.design_feedback(model, method="mixsyn")
-
-
-@pytest.fixture(scope="module")
 def ff(model):
     return design_feedforward(model, FS, prefilter_hz=250.0)
 

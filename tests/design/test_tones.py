@@ -19,13 +19,6 @@ TONES = (73.0, 120.0)
 
 
 @pytest.fixture(scope="module")
-def feedback(model):
-    from pms import synthesis
-
-    return synthesis.design_feedback(model, method="mixsyn")
-
-
-@pytest.fixture(scope="module")
 def ff(model):
     return design_feedforward(model, FS, prefilter_hz=200.0)
 
@@ -44,8 +37,10 @@ def vibrating_bench():
     )
 
 
-def test_sensitivity_at_the_tones_and_its_cost(model, feedback):
-    rej = tone_rejection(feedback.k_h * model.G(), feedback.K, TONES, fs=FS, prewarp_hz=20.0)
+def test_sensitivity_at_the_tones_and_its_cost(model, paper_feedback):
+    rej = tone_rejection(
+        paper_feedback.k_h * model.G(), paper_feedback.K, TONES, fs=FS, prewarp_hz=20.0
+    )
     # before: the paper-weight loop passes the tones almost whole
     assert min(rej.S_before) > 0.2
     # after: ζω/β with ζ = 1e-3, β = 2π·f/6: 0.006; measured ≤ 0.006 (bound 0.012)
@@ -53,7 +48,7 @@ def test_sensitivity_at_the_tones_and_its_cost(model, feedback):
     # the peak of |S| grew by no more than the 25 % the design allows
     assert rej.S_peak[1] <= 1.25 * rej.S_peak[0] + 1e-12
     # the continuous S of the augmented K is what the design reports
-    ctrl_S = np.abs(1 / (1 + feedback.k_h * _fr(model.G(), TONES) * _fr(rej.K, TONES)))
+    ctrl_S = np.abs(1 / (1 + paper_feedback.k_h * _fr(model.G(), TONES) * _fr(rej.K, TONES)))
     np.testing.assert_allclose(ctrl_S, rej.S_after, rtol=1e-9)
 
 
@@ -63,7 +58,7 @@ def _fr(sys, f):
     return freqresp_hz(sys, list(f))
 
 
-def _run(model, feedback, ff, bench, variant, tones):
+def _run(model, paper_feedback, ff, bench, variant, tones):
     """RMS of F r − y over the second half of a 20 Hz, ±15 µm sine, and its spectrum (µm)."""
     n = round(0.6 * FS)
     t = np.arange(n + 256) / FS
@@ -72,7 +67,7 @@ def _run(model, feedback, ff, bench, variant, tones):
         model,
         FS,
         variant=variant,
-        feedback_design=feedback,
+        feedback_design=paper_feedback,
         feedforward_design=ff,
         prefilter_hz=200.0,
         reject_tones_hz=tones,
@@ -89,33 +84,35 @@ def _run(model, feedback, ff, bench, variant, tones):
     return float(np.sqrt(np.mean(e**2))), {round(x): a for x, a in zip(f, line, strict=True)}
 
 
-def test_inner_loop_rejects_the_vibration(model, feedback, ff, vibrating_bench):
+def test_inner_loop_rejects_the_vibration(model, paper_feedback, ff, vibrating_bench):
     """Feedback inside Γ̂⁻¹: the sampled resonances (predistorted Tustin) land on the tones
     and the error falls to what it is without vibration."""
-    before, _ = _run(model, feedback, ff, vibrating_bench, "inner", None)
-    after, _ = _run(model, feedback, ff, vibrating_bench, "inner", TONES)
+    before, _ = _run(model, paper_feedback, ff, vibrating_bench, "inner", None)
+    after, _ = _run(model, paper_feedback, ff, vibrating_bench, "inner", TONES)
     # measured 0.084 → 0.0057 µm (0.0056 without any vibration): bound 0.1×
     assert before > 0.06
     assert after < 0.1 * before
 
 
-def test_outer_loop_removes_the_tone_but_not_its_sidebands(model, feedback, ff, vibrating_bench):
+def test_outer_loop_removes_the_tone_but_not_its_sidebands(
+    model, paper_feedback, ff, vibrating_bench
+):
     """The paper's outer loop adds the cancelling voltage after Γ̂⁻¹, so it passes through Γ,
     whose local slope the 20 Hz scan modulates at 40 Hz: the 120 Hz line goes, sidebands at
     120 ± 40 Hz stay (why pms reproduce's outer rows gain less than the inner ones)."""
-    _, before = _run(model, feedback, ff, vibrating_bench, "outer", None)
-    _, after = _run(model, feedback, ff, vibrating_bench, "outer", TONES)
+    _, before = _run(model, paper_feedback, ff, vibrating_bench, "outer", None)
+    _, after = _run(model, paper_feedback, ff, vibrating_bench, "outer", TONES)
     # measured: 120 Hz 0.133 → < 0.01 µm; 80 / 160 Hz 0.021 / 0.044 µm after
     assert before[120] > 0.1
     assert after[120] < 0.1 * before[120]
     assert min(after[80], after[160]) > 0.01
 
 
-def test_design_reports_what_it_cannot_do(model, feedback):
+def test_design_reports_what_it_cannot_do(model, paper_feedback):
     with pytest.raises(DesignInfeasible, match="peak of"):
         tone_rejection(
-            feedback.k_h * model.G(),
-            feedback.K,
+            paper_feedback.k_h * model.G(),
+            paper_feedback.K,
             TONES,
             fs=FS,
             prewarp_hz=20.0,
@@ -136,9 +133,11 @@ def test_design_reports_what_it_cannot_do(model, feedback):
         ((100.0,), {"max_peak_growth": float("nan")}, "max_peak_growth"),
     ],
 )
-def test_bad_tones(model, feedback, tones, kw, match):
+def test_bad_tones(model, paper_feedback, tones, kw, match):
     with pytest.raises(InvalidArgument, match=match):
-        tone_rejection(feedback.k_h * model.G(), feedback.K, tones, fs=FS, prewarp_hz=20.0, **kw)
+        tone_rejection(
+            paper_feedback.k_h * model.G(), paper_feedback.K, tones, fs=FS, prewarp_hz=20.0, **kw
+        )
 
 
 def test_tones_need_a_feedback(model, ff):
