@@ -20,7 +20,7 @@ import argparse
 import time
 
 from pms import benches
-from pms.paper.reproduce import TARGETS_UM, reproduce, targets
+from pms.paper.reproduce import reproduce, targets
 
 
 def main() -> None:
@@ -51,8 +51,8 @@ def main() -> None:
             n_met += bool(t.get("target_met"))
             # the inner variant with the identified tones rejected (README: output disturbances)
             inner = rows["composite_inner_ref"]["rms_um"]
-            inner_met = inner <= TARGETS_UM[sc]
-            inner_beats = inner < min(rows[c]["rms_um"] for c in ("feedforward", "feedback"))
+            inner_met = bool(t.get("inner_ref_target_met"))
+            inner_beats = bool(t.get("inner_ref_beats_single"))
             n_inner += inner_met
             print(
                 f"{tag:<9} {sc:<9} {rows['feedforward']['rms_um']:7.3f} "

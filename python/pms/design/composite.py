@@ -276,25 +276,32 @@ def design_composite(
         prewarp = reference_hz if reference_hz is not None else _crossover_hz(model, K, k_h)
         sector = _sector(fb_design, k_h)
         if tones:
-            # resonant terms at the tones; in auto mode their bandwidth is halved (from what
-            # tone_rejection's |S|-peak rule chose) until the sampled loop holds over the sector
-            widths = tone_bandwidth_hz
-            for _ in range(6):
-                rejection = tone_rejection(
-                    k_h * model.G(),
-                    K,
-                    tones,
-                    fs=fs,
-                    prewarp_hz=prewarp,
-                    delay_s=float(getattr(model, "delay", 0.0)),
-                    bandwidth_hz=widths,
-                )
-                fb_filter = _discrete_feedback(rejection.K, k_h, variant, fs, prewarp, "ss")
-                radii = _sector_radii(model, fs, fb_filter, k_h, variant, sector)
-                if tone_bandwidth_hz is not None or np.max(radii) < 1.0:
-                    break
-                widths = [b / 2 for b in rejection.bandwidth_hz]
+            # resonant terms at the tones; in auto mode their bandwidth is halved until the
+            # sampled loop holds over the sector too
+            last: dict[str, Any] = {}  # the filter of the K checked last: the one accepted
+
+            def sampled_loop_holds(K_aug: Any) -> bool:
+                last["K"] = K_aug
+                last["f"] = _discrete_feedback(K_aug, k_h, variant, fs, prewarp, "ss")
+                radii = _sector_radii(model, fs, last["f"], k_h, variant, sector)
+                return bool(np.max(radii) < 1.0)
+
+            rejection = tone_rejection(
+                k_h * model.G(),
+                K,
+                tones,
+                fs=fs,
+                prewarp_hz=prewarp,
+                delay_s=float(getattr(model, "delay", 0.0)),
+                bandwidth_hz=tone_bandwidth_hz,
+                accept=sampled_loop_holds,
+            )
             K = rejection.K
+            fb_filter = (
+                last["f"]
+                if last.get("K") is K
+                else _discrete_feedback(K, k_h, variant, fs, prewarp, "ss")
+            )
         else:
             fb_filter = _discrete_feedback(K, k_h, variant, fs, prewarp, "sos")
 

@@ -24,7 +24,7 @@ tone exactly.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import control
@@ -73,6 +73,7 @@ def tone_rejection(
     delay_s: float = 0.0,
     bandwidth_hz: float | Sequence[float] | None = None,
     max_peak_growth: float = 1.25,
+    accept: Callable[[control.StateSpace], bool] | None = None,
 ) -> ToneRejection:
     """K with one resonant term per tone (see the module doc).
 
@@ -82,7 +83,9 @@ def tone_rejection(
         tone gone within 1/β ≈ 6–20 ms), halved until the peak of |S| has grown by no more
         than ``max_peak_growth`` (the resonances cost phase margin next to them: on a loop
         whose |S| peaks at 2.3, 20 Hz at 120 Hz raised it to 3.7 and the sampled loop went
-        unstable at 1.4 k_h).
+        unstable at 1.4 k_h) and ``accept`` (if given) takes the augmented K.
+    accept: a further test of the augmented K (``design_composite``: the sampled loop stable
+        over the hysteresis sector); only in the default-bandwidth mode.
     fs / prewarp_hz: the sampled controller's rate and Tustin prewarp (to predistort).
     """
     if not (np.isfinite(max_peak_growth) and max_peak_growth > 0):
@@ -113,18 +116,21 @@ def tone_rejection(
     K0 = as_statespace(K, "K")
     grid = np.geomspace(1.0, 0.45 * fs, 4000)
     peak0 = float(np.max(_sensitivity(loop_plant, K0, grid, delay_s)))
-    scales = [1.0] if bandwidth_hz is not None else [2.0**-i for i in range(6)]
+    scales = [1.0] if bandwidth_hz is not None else [2.0**-i for i in range(8)]
     for scale in scales:
         K_aug = _with_resonators(
             loop_plant, K0, tones, [scale * b for b in widths], fs, prewarp_hz, delay_s
         )
         peak = float(np.max(_sensitivity(loop_plant, K_aug, grid, delay_s)))
-        if peak <= max_peak_growth * peak0:
+        if peak <= max_peak_growth * peak0 and (
+            bandwidth_hz is not None or accept is None or accept(K_aug)
+        ):
             break
     else:
         raise DesignInfeasible(
             f"rejecting the tones {', '.join(f'{f:g}' for f in tones)} Hz raises the peak of "
-            f"|S| from {peak0:.2f} to {peak:.2f} even at bandwidth {scales[-1]:g}× the default: "
+            f"|S| from {peak0:.2f} to {peak:.2f}, or fails the design's own check (the sampled "
+            f"loop over the sector), even at bandwidth {scales[-1]:g}× the default: "
             "the feedback has no phase margin to spare next to them"
         )
     widths = [scale * b for b in widths]
@@ -159,12 +165,18 @@ def _with_resonators(G_h, K, tones, widths, fs, prewarp_hz, delay_s) -> control.
     return K
 
 
+def _plant(G_h, f, delay_s: float) -> np.ndarray:
+    """G_h e^{−sτ} at f (Hz)."""
+    f = np.atleast_1d(np.asarray(f, dtype=float))
+    return freqresp_hz(G_h, f) * np.exp(-2j * np.pi * f * delay_s)
+
+
 def _sensitivity(G_h, K, f, delay_s: float) -> np.ndarray:
-    g = freqresp_hz(G_h, f) * np.exp(-2j * np.pi * np.asarray(f) * delay_s)
-    return np.abs(1.0 / (1.0 + g * freqresp_hz(K, f)))
+    g = _plant(G_h, f, delay_s)
+    return np.abs(1.0 / (1.0 + g * freqresp_hz(K, np.atleast_1d(f))))
 
 
 def _process_sensitivity(G_h, K, f: float, delay_s: float) -> complex:
     """S G_h at f (delay included): what a resonant term in parallel with K sees."""
-    g = freqresp_hz(G_h, [f])[0] * np.exp(-2j * np.pi * f * delay_s)
+    g = _plant(G_h, [f], delay_s)[0]
     return complex(g / (1.0 + g * freqresp_hz(K, [f])[0]))
