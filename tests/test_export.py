@@ -147,3 +147,27 @@ def test_export_of_a_composite_design_records_preview_and_rate():
     assert f"pub const FS_HZ: f64 = {d.fs!r};" in text
     consts = rust_consts(text)
     assert consts["INVERSE_SOS"] == np.asarray(d.core.inverse_filter.sos).ravel().tolist()
+
+
+def test_tracking_gain_is_exported():
+    """A K with an anti-windup tracking gain: firmware must get L too, or it would run
+    conditional integration instead (which can lock an oscillating K at a limit)."""
+    c = pms.load(COEFFS / "demo_controller.json")
+    parts = controller_parts(c)
+    K = parts["feedback"]
+    L = [0.1 + 0.2] * K.order
+    tracked = pms.CompositeController(
+        prefilter=parts["prefilter"],
+        inverse_filter=parts["inverse_filter"],
+        hysteresis_inverse=parts["hysteresis"].inverse(),
+        feedback=pms.StateSpaceFilter(K.A, K.B, K.C, K.D, tracking=L),
+        u_min=parts["u_min"],
+        u_max=parts["u_max"],
+    )
+    consts = rust_consts(export_coefficients(tracked))
+    assert consts["FEEDBACK_L"] == L
+    assert rust_consts(export_coefficients(c))["FEEDBACK_L"] == []
+    header = export_coefficients(tracked, language="c")
+    assert "#define PMS_FEEDBACK_TRACKING 1" in header
+    assert f"PMS_FEEDBACK_L[{K.order}] = {{{', '.join(repr(x) for x in L)}}}" in header
+    assert "#define PMS_FEEDBACK_TRACKING 0" in export_coefficients(c, language="c")

@@ -166,12 +166,25 @@ class SosFilter:
 class StateSpaceFilter:
     """SISO state-space system x⁺ = A x + B u, y = C x + D u, stepped like `scipy.signal.dlsim`.
 
+    `tracking` (optional, n entries) is an anti-windup gain L: as the feedback K of a
+    CompositeController, while u is clipped its state also moves by L (u applied − u wanted).
+
     Order at most `MAX_ORDER`; A, B, C, D must be finite and A's spectral radius at most
     1 + the core's pole tolerance (ValueError otherwise).
     """
 
-    def __init__(self, A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike) -> None:
-        """The system (A (n, n), B (n,) or (n, 1), C (n,) or (1, n), D scalar), at x = 0."""
+    def __init__(
+        self,
+        A: ArrayLike,
+        B: ArrayLike,
+        C: ArrayLike,
+        D: ArrayLike,
+        tracking: ArrayLike | None = None,
+    ) -> None:
+        """The system (A (n, n), B (n,) or (n, 1), C (n,) or (1, n), D scalar), at x = 0.
+
+        tracking: the anti-windup gain L ((n,) or (n, 1), finite), or None for none.
+        """
     @property
     def A(self) -> NDArray[np.float64]:
         """A as an (n, n) matrix (a copy)."""
@@ -187,6 +200,9 @@ class StateSpaceFilter:
     @property
     def order(self) -> int:
         """The number of states n."""
+    @property
+    def tracking(self) -> NDArray[np.float64] | None:
+        """The anti-windup tracking gain L as an (n,) array, or None."""
     def apply(self, u: ArrayLike) -> NDArray[np.float64]:
         """Filter `u` (1-D, finite), continuing from the current state."""
     def reset(self) -> None:

@@ -12,6 +12,7 @@ blocks a design has; a missing block has ``KIND_NONE`` and empty arrays)::
     pub const <B>_KIND: u8;              // KIND_NONE | KIND_SOS | KIND_SS
     pub const <B>_SOS: &[[f64; 6]];      // rows [b0 b1 b2 1 a1 a2] (normalised)
     pub const <B>_A: &[f64];             // row-major n × n; _B, _C: &[f64] (n); _D: f64
+    pub const <B>_L: &[f64];             // anti-windup tracking gain (n), or empty: none
     for <B> in PREFILTER, INVERSE, FEEDBACK, PLANT_LINEAR
     pub const <H>_PRESENT: bool; <H>_N: usize; <H>_U_MIN, <H>_U_MAX, <H>_OFFSET: f64;
     pub const <H>_LINEAR: bool; <H>_WEIGHTS: [f64; <H>_N * <H>_N] (row-major, lower triangle)
@@ -19,7 +20,8 @@ blocks a design has; a missing block has ``KIND_NONE`` and empty arrays)::
     pub const PLANT_PRESENT: bool; PLANT_U_MIN, PLANT_U_MAX: f64
 
 The C header uses the same names with a ``PMS_`` prefix (``#define`` for scalars,
-``static const double`` arrays, only for the blocks present since C has no empty arrays).
+``static const double`` arrays, only for the blocks present since C has no empty arrays;
+``PMS_<B>_TRACKING`` says whether ``PMS_<B>_L`` exists).
 
 Creep sections: a ZOH creep pole at 20 kHz is 1 − 7e-7, which f32 cannot hold (its spacing near
 1 is 6e-8, and the DC gain of the section is then wrong by up to ~10 %). Firmware that steps in
@@ -155,7 +157,7 @@ def _as_exportable(f: Any) -> Any:
 
 def _rs_lti(name: str, f: Any) -> list[str]:
     f = _as_exportable(f)
-    kind, sos, a, b, c, d = "KIND_NONE", [], [], [], [], 0.0
+    kind, sos, a, b, c, d, l = "KIND_NONE", [], [], [], [], 0.0, []
     if isinstance(f, SosFilter):
         kind, sos = "KIND_SOS", np.asarray(f.sos).tolist()
     elif isinstance(f, StateSpaceFilter):
@@ -164,6 +166,7 @@ def _rs_lti(name: str, f: Any) -> list[str]:
         b = np.asarray(f.B).ravel().tolist()
         c = np.asarray(f.C).ravel().tolist()
         d = f.D
+        l = [] if f.tracking is None else np.asarray(f.tracking).tolist()
     rows = "".join(f"\n    [{_rs_list(r)}]," for r in sos)
     lines = [
         f"pub const {name}_KIND: u8 = {kind};",
@@ -172,6 +175,8 @@ def _rs_lti(name: str, f: Any) -> list[str]:
         f"pub const {name}_B: &[f64] = &[{_rs_list(b)}];",
         f"pub const {name}_C: &[f64] = &[{_rs_list(c)}];",
         f"pub const {name}_D: f64 = {_num(d)};",
+        f"/// Anti-windup tracking gain L (empty: none; else `StateSpaceCoeffs::with_tracking`).",
+        f"pub const {name}_L: &[f64] = &[{_rs_list(l)}];",
     ]
     return lines
 
@@ -271,6 +276,14 @@ def _c_lti(name: str, f: Any) -> list[str]:
                 f"static const double {p}_C[{n}] = {{{_rs_list(np.ravel(f.C))}}};",
             ]
         lines.append(f"#define {p}_D ({_num(f.D)})")
+        # anti-windup tracking gain: x += L (u applied − u wanted) while u is clipped
+        if f.tracking is not None and n:
+            lines += [
+                f"#define {p}_TRACKING 1",
+                f"static const double {p}_L[{n}] = {{{_rs_list(np.ravel(f.tracking))}}};",
+            ]
+        else:
+            lines.append(f"#define {p}_TRACKING 0")
         return lines
     return [f"#define {p}_KIND PMS_KIND_NONE"]
 

@@ -38,7 +38,7 @@ def pi(kp, ki):
     return (np.array([[1.0]]), np.array([ki]), np.array([1.0]), kp)
 
 
-def make(inner=False, anti_windup=True, kp=0.2, ki=0.02, feedback=True, ff=True):
+def make(inner=False, anti_windup=True, kp=0.2, ki=0.02, feedback=True, ff=True, tracking=None):
     gamma = Preisach(weights(10, 0), U_MIN, U_MAX)
     model = Preisach(weights(10, 1), U_MIN, U_MAX)  # identified model ≠ true plant
     plant = Plant(gamma, StateSpaceFilter(*lin_plant()), U_MIN, U_MAX)
@@ -46,7 +46,7 @@ def make(inner=False, anti_windup=True, kp=0.2, ki=0.02, feedback=True, ff=True)
         prefilter=SosFilter(PREFILTER),
         inverse_filter=SosFilter(INVERSE) if ff else None,
         hysteresis_inverse=model.inverse() if ff else None,
-        feedback=StateSpaceFilter(*pi(kp, ki)) if feedback else None,
+        feedback=StateSpaceFilter(*pi(kp, ki), tracking=tracking) if feedback else None,
         u_min=U_MIN,
         u_max=U_MAX,
         inner=inner,
@@ -76,8 +76,10 @@ class RefSS:
         self.x = self.a @ self.x + self.b * e
 
 
-def reference_loop(r, noise, preview, inner, anti_windup, kp, ki, gamma, model):
-    """The same computation, one sample at a time in Python (scipy filters, numpy state space)."""
+def reference_loop(r, noise, preview, inner, anti_windup, kp, ki, gamma, model, tracking=None):
+    """The same computation, one sample at a time in Python (scipy filters, numpy state space).
+
+    tracking: K's anti-windup gain L (outer loop): x⁺ = A x + B e + L (u − raw) while clipped."""
     n = len(r)
     plant_lin = RefSS(*lin_plant())
     g = gamma.copy()
@@ -93,7 +95,10 @@ def reference_loop(r, noise, preview, inner, anti_windup, kp, ki, gamma, model):
         fb = k.peek(e)
         raw = hinv.apply([v + fb])[0] if inner else hinv.apply([v])[0] + fb
         high, low = raw >= min(U_MAX, hr[1]), raw <= max(U_MIN, hr[0])
-        if anti_windup and (high or low):
+        if anti_windup and (high or low) and tracking is not None and not inner:
+            k.advance(e)
+            k.x = k.x + np.asarray(tracking) * (min(max(raw, U_MIN), U_MAX) - raw)
+        elif anti_windup and (high or low):
             saved = k.x.copy()
             k.advance(e)
             nxt = k.peek(e)
@@ -130,6 +135,23 @@ def test_closed_loop_matches_python_reference(inner, anti_windup, preview):
     assert np.all((u >= U_MIN) & (u <= U_MAX))
 
 
+@pytest.mark.parametrize("inner", [False, True])
+def test_tracking_anti_windup_matches_python_reference(inner):
+    """A K with a tracking gain: tracked in the outer loop, conditional integration inside."""
+    r = reference_signal()
+    noise = 0.01 * np.random.default_rng(1).standard_normal(len(r))
+    L = [0.3]
+    plant, ctl, gamma, model = make(inner, True, tracking=L)
+    y, u, _ = closed_loop(plant, ctl, r, noise, 4)
+    ry, ru, _ = reference_loop(r, noise, 4, inner, True, 0.2, 0.02, gamma, model, tracking=L)
+    np.testing.assert_allclose(u, ru, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(y, ry, rtol=0, atol=1e-7)
+    assert np.any(u == U_MAX), "the run must reach saturation"
+    if not inner:  # the tracked run differs from conditional integration
+        _, uc, _ = reference_loop(r, noise, 4, inner, True, 0.2, 0.02, gamma, model)
+        assert np.max(np.abs(u - uc)) > 1.0
+
+
 def test_preview_removes_prefilter_lag():
     """With the reference known, preview = F's group delay aligns r_f with r."""
     t = np.arange(4000) / FS
@@ -154,11 +176,11 @@ def test_matches_step_and_apply():
     np.testing.assert_array_equal(u_batch, u_step)
 
 
-def settle_after_drop(anti_windup):
+def settle_after_drop(anti_windup, tracking=None):
     n = 6000
     r = np.full(n, 40.0)
     r[:3000] = 300.0  # far beyond the reachable travel (~80 µm)
-    plant, ctl, *_ = make(anti_windup=anti_windup, kp=0.3, ki=0.05, ff=False)
+    plant, ctl, *_ = make(anti_windup=anti_windup, kp=0.3, ki=0.05, ff=False, tracking=tracking)
     y, u, _ = closed_loop(plant, ctl, r, np.zeros(n))
     assert np.all((u >= U_MIN) & (u <= U_MAX))
     bad = np.nonzero(np.abs(y[3000:] - 40.0) > 1.0)[0]
@@ -169,6 +191,28 @@ def test_anti_windup_recovers_quickly():
     fast, slow = settle_after_drop(True), settle_after_drop(False)
     assert fast < 0.01 * FS, f"{fast} samples with anti-windup"
     assert slow > 5 * fast, f"without anti-windup {slow}, with {fast}"
+
+
+def test_tracking_anti_windup_recovers_quickly():
+    """The PI with the Riccati tracking gain of pms.design.antiwindup: no wind-up either."""
+    from pms.design.antiwindup import tracking_gain
+
+    L = tracking_gain(*pi(0.3, 0.05))
+    tracked, slow = settle_after_drop(True, tracking=L), settle_after_drop(False)
+    assert tracked < 0.01 * FS, f"{tracked} samples with tracking"
+    assert slow > 5 * tracked, f"without anti-windup {slow}, with tracking {tracked}"
+
+
+def test_tracking_gain_is_checked():
+    A, B, C, D = pi(0.2, 0.02)
+    f = StateSpaceFilter(A, B, C, D, tracking=[0.5])
+    np.testing.assert_array_equal(f.tracking, [0.5])
+    assert StateSpaceFilter(A, B, C, D).tracking is None
+    assert f.copy().tracking is not None
+    with pytest.raises(ValueError, match="tracking must have shape"):
+        StateSpaceFilter(A, B, C, D, tracking=[0.5, 0.1])
+    with pytest.raises(ValueError, match="tracking must be finite"):
+        StateSpaceFilter(A, B, C, D, tracking=[np.nan])
 
 
 def test_fault_holds_last_u_and_freezes_state():

@@ -41,6 +41,17 @@ def ss():
     return StateSpaceFilter(a, b, c, d)
 
 
+def ss_tracked():
+    """A state-space feedback carrying an anti-windup tracking gain (awkward decimals)."""
+    return StateSpaceFilter(
+        [[1.0, 0.0], [0.1 + 0.2, 0.5]],
+        [0.05, 1.0 / 3.0],
+        [1.0, 2.0 / 3.0],
+        0.3,
+        tracking=[0.1 + 0.2, -1.0 / 7.0],
+    )
+
+
 def plant():
     return Plant(preisach(), ss(), -20.0, 120.0)
 

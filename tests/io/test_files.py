@@ -14,7 +14,7 @@ import pms.io
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from kinds import FS, bits, controller, preisach, sos, ss
+from kinds import FS, bits, controller, preisach, sos, ss, ss_tracked
 from pms import CompositeController, Plant, Preisach, SosFilter
 from pms.errors import InvalidArgument, ModelFileError
 
@@ -53,7 +53,7 @@ def test_preisach_inverse_roundtrip(tmp_path):
 
 def test_filters_roundtrip_bit_exact(tmp_path):
     x = np.random.default_rng(5).normal(size=400)
-    for make in (sos, ss):
+    for make in (sos, ss, ss_tracked):
         f = make()
         g = roundtrip(f, tmp_path)
         assert type(g) is type(f)
@@ -63,6 +63,9 @@ def test_filters_roundtrip_bit_exact(tmp_path):
             for k in ("A", "B", "C"):
                 assert bits(getattr(g, k)) == bits(getattr(f, k))
             assert same_float(g.D, f.D)
+            assert (g.tracking is None) == (f.tracking is None)
+            if f.tracking is not None:
+                assert bits(g.tracking) == bits(f.tracking)
         assert bits(g.apply(x)) == bits(make().apply(x))
 
 
@@ -390,6 +393,8 @@ _DELETE = object()
         (ss, ["A", 0, 0], 3.0, r"object\.A: unstable"),
         (ss, ["B"], [1.0], r"object\.B: must have shape \(2,\)"),
         (ss, ["D"], None, r"object\.D: must be a number"),
+        (ss_tracked, ["tracking"], [1.0], r"object\.tracking: must have shape \(2,\)"),
+        (ss_tracked, ["tracking", 0], "x", r"object\.tracking"),
         (controller, ["feedback", "A", 0, 0], 1.5, r"object\.feedback\.A: unstable"),
         (
             controller,

@@ -14,7 +14,7 @@ import numpy as np
 import pms
 import pms.io
 import pytest
-from kinds import FS, bits, controller, plant, preisach, sos, ss
+from kinds import FS, bits, controller, plant, preisach, sos, ss, ss_tracked
 from pms import CompositeController, Plant, Preisach, PreisachInverse, SosFilter, StateSpaceFilter
 from pms.errors import ModelFileError
 from pms.io.pickling import PICKLED_CLASSES, _reduce
@@ -47,6 +47,7 @@ MAKERS = {
     "preisach_inverse": lambda: preisach().inverse(),
     "sos_filter": sos,
     "state_space_filter": ss,
+    "state_space_filter_tracked": ss_tracked,
     "plant": plant,
     "composite_controller": controller,
     "composite_controller_bare": lambda: controller(

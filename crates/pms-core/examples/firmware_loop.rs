@@ -66,14 +66,27 @@ const M: usize = (coeffs::HYST_N + 1) * (coeffs::HYST_N + 1);
 const PM: usize = (coeffs::PLANT_HYST_N + 1) * (coeffs::PLANT_HYST_N + 1);
 
 /// An exported LTI block (`None` for `KIND_NONE`).
-fn lti(kind: u8, sos: &[[f64; 6]], a: &[f64], b: &[f64], c: &[f64], d: f64) -> Option<Lti> {
+/// One exported block; `l` is its anti-windup tracking gain (empty: none).
+fn lti(
+    kind: u8,
+    sos: &[[f64; 6]],
+    (a, b, c, d): (&[f64], &[f64], &[f64], f64),
+    l: &[f64],
+) -> Option<Lti> {
     match kind {
         coeffs::KIND_SOS => Some(Lti::Sos(
             Sos::new(sos).expect("exported SOS rows are valid"),
         )),
-        coeffs::KIND_SS => Some(Lti::StateSpace(
-            StateSpace::new(a, b, c, d).expect("exported state space is valid"),
-        )),
+        coeffs::KIND_SS => {
+            let mut f = StateSpace::new(a, b, c, d).expect("exported state space is valid");
+            if !l.is_empty() {
+                f.coeffs = f
+                    .coeffs
+                    .with_tracking(l)
+                    .expect("exported tracking gain is valid");
+            }
+            Some(Lti::StateSpace(f))
+        }
         _ => None,
     }
 }
@@ -137,27 +150,21 @@ pub fn run() -> Summary {
         lti(
             PREFILTER_KIND,
             PREFILTER_SOS,
-            PREFILTER_A,
-            PREFILTER_B,
-            PREFILTER_C,
-            PREFILTER_D,
+            (PREFILTER_A, PREFILTER_B, PREFILTER_C, PREFILTER_D),
+            PREFILTER_L,
         ),
         lti(
             INVERSE_KIND,
             INVERSE_SOS,
-            INVERSE_A,
-            INVERSE_B,
-            INVERSE_C,
-            INVERSE_D,
+            (INVERSE_A, INVERSE_B, INVERSE_C, INVERSE_D),
+            INVERSE_L,
         ),
         Some(PreisachInverseOp::new(gamma_hat)),
         lti(
             FEEDBACK_KIND,
             FEEDBACK_SOS,
-            FEEDBACK_A,
-            FEEDBACK_B,
-            FEEDBACK_C,
-            FEEDBACK_D,
+            (FEEDBACK_A, FEEDBACK_B, FEEDBACK_C, FEEDBACK_D),
+            FEEDBACK_L,
         ),
         cfg,
     )
@@ -180,10 +187,13 @@ pub fn run() -> Summary {
     let linear = lti(
         PLANT_LINEAR_KIND,
         PLANT_LINEAR_SOS,
-        PLANT_LINEAR_A,
-        PLANT_LINEAR_B,
-        PLANT_LINEAR_C,
-        PLANT_LINEAR_D,
+        (
+            PLANT_LINEAR_A,
+            PLANT_LINEAR_B,
+            PLANT_LINEAR_C,
+            PLANT_LINEAR_D,
+        ),
+        PLANT_LINEAR_L,
     )
     .expect("plant linear part");
     let mut plant = Plant::new(gamma, linear, PLANT_U_MIN, PLANT_U_MAX).expect("valid limits");

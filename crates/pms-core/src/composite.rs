@@ -19,8 +19,10 @@
 //! still for that sample. For an integrator or PI this is classic conditional integration; for a
 //! general H∞ controller it freezes the modes only while they would wind up, and recovery after
 //! saturation starts from a state that still matches the last unsaturated operation. A
-//! back-calculation scheme would need a tracking gain tuned per controller, which a generic
-//! library cannot choose.
+//! back-calculation scheme needs a tracking gain per controller: a state-space K that carries
+//! one ([`Lookahead::track`], chosen by the Python side from a Riccati equation) is tracked
+//! instead in the outer variant, x⁺ = A x + B e + L (u − u_wanted), which does not freeze an
+//! oscillating mode mid-swing as conditional integration can.
 //!
 //! **Fault state.** A non-finite r or y returns the last safe u without touching any state and
 //! latches [`Composite::fault`]; control resumes with the next finite sample (a one-sample sensor
@@ -181,11 +183,15 @@ where
             let high = raw >= hi.min(h_hi);
             let low = raw <= lo.max(h_lo);
             if self.cfg.anti_windup && (high || low) {
-                // Conditional integration: keep the update only if it does not push further out.
                 let saved = k.save();
                 k.advance(e);
+                // Tracking (outer loop only: there K's output and the clip are both in volts):
+                // the state follows the applied u through K's own tracking gain.
+                let tracked = !self.cfg.inner && k.track(raw.clamp(lo, hi) - raw);
+                // Else conditional integration: keep the update only if it does not push
+                // further out.
                 let next = k.peek(e);
-                if (high && next > fb) || (low && next < fb) {
+                if !tracked && ((high && next > fb) || (low && next < fb)) {
                     k.restore(&saved);
                 }
             } else {

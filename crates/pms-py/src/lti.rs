@@ -99,6 +99,8 @@ impl PySosFilter {
 }
 
 /// SISO state-space system x⁺ = A x + B u, y = C x + D u, stepped like `scipy.signal.dlsim`.
+/// `tracking` (optional, n entries) is an anti-windup gain L: as the feedback K of a
+/// CompositeController, while u is clipped its state also moves by L (u applied − u wanted).
 #[pyclass(name = "StateSpaceFilter", module = "pms._core")]
 #[derive(Clone)]
 pub struct PyStateSpaceFilter {
@@ -122,6 +124,7 @@ fn spectral_radius(py: Python<'_>, a: &[f64], n: usize) -> PyResult<f64> {
 #[pymethods]
 impl PyStateSpaceFilter {
     #[new]
+    #[pyo3(signature = (A, B, C, D, tracking=None))]
     #[allow(non_snake_case)]
     fn new(
         py: Python<'_>,
@@ -129,6 +132,7 @@ impl PyStateSpaceFilter {
         B: &Bound<'_, PyAny>,
         C: &Bound<'_, PyAny>,
         D: &Bound<'_, PyAny>,
+        tracking: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let (sa, a) = to_f64(A, "A")?;
         let (sb, b) = to_f64(B, "B")?;
@@ -173,9 +177,29 @@ impl PyStateSpaceFilter {
                 "unstable: spectral radius of A is {rho} > 1 + {POLE_TOLERANCE:e}"
             )));
         }
-        Ok(PyStateSpaceFilter {
-            inner: StateSpace::new(&a, &b, &c, d[0]).map_err(lti_err)?,
-        })
+        let mut inner = StateSpace::new(&a, &b, &c, d[0]).map_err(lti_err)?;
+        if let Some(t) = tracking {
+            let (st, l) = to_f64(t, "tracking")?;
+            if !(st == [n] || st == [n, 1]) {
+                return Err(PyValueError::new_err(format!(
+                    "tracking must have shape ({n},) or ({n}, 1), got {st:?}"
+                )));
+            }
+            if l.iter().any(|x| !x.is_finite()) {
+                return Err(PyValueError::new_err("tracking must be finite"));
+            }
+            inner.coeffs = inner.coeffs.with_tracking(&l).map_err(lti_err)?;
+        }
+        Ok(PyStateSpaceFilter { inner })
+    }
+
+    /// The anti-windup tracking gain L as an (n,) array, or None.
+    #[getter]
+    fn tracking<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        self.inner
+            .coeffs
+            .tracking()
+            .map(|l| PyArray1::from_slice(py, l))
     }
 
     #[getter(A)]

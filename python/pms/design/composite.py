@@ -25,6 +25,7 @@ import numpy as np
 
 from pms import _core, synthesis
 from pms._checks import check_fs
+from pms.design.antiwindup import with_tracking
 from pms.design.feedforward import FeedforwardDesign, check_prefilter_gain, design_feedforward
 from pms.design.pid import PidNotch, design_pid_notch
 from pms.design.tones import ToneRejection, tone_rejection
@@ -168,7 +169,7 @@ def design_composite(
     feedback_design: FeedbackDesign | PidNotch | None = None,
     feedforward_design: FeedforwardDesign | None = None,
     feedback_options: Mapping[str, Any] | None = None,
-    anti_windup: bool = True,
+    anti_windup: bool | Literal["conditional", "tracking"] = True,
     name: str | None = None,
     harmonics: int = 3,
     smooth_reference: bool = True,
@@ -206,6 +207,11 @@ def design_composite(
         term per tone in parallel with K (:mod:`pms.design.tones`), convergence bandwidth
         ``tone_bandwidth_hz`` (default f/6, ≤ 25 Hz). Needs a feedback.
 
+    anti_windup: True / "conditional": conditional integration of K while u is clipped (any
+        K, either variant); "tracking": observer-form anti-windup (outer variant; K runs in
+        state space with a Riccati tracking gain, :mod:`pms.design.antiwindup`), which keeps an
+        oscillating reference-aware K from locking at a limit; False: none.
+
     Every feedback, H∞ or PID, is discretised the same way: prewarped Tustin
     (``pms.synthesis.to_discrete``) at the reference frequency, or at the loop crossover.
     """
@@ -227,6 +233,14 @@ def design_composite(
     tones = (
         () if reject_tones_hz is None else tuple(np.atleast_1d(np.asarray(reject_tones_hz, float)))
     )
+    if anti_windup not in (True, False, "conditional", "tracking"):
+        raise InvalidArgument(
+            f"anti_windup must be True, False, 'conditional' or 'tracking', got {anti_windup!r}"
+        )
+    if anti_windup == "tracking" and variant != "outer":
+        raise InvalidArgument(
+            "anti_windup='tracking' needs variant='outer' (K's output and the clip both in volts)"
+        )
     if tones and feedback is None:
         raise InvalidArgument(
             "reject_tones_hz needs a feedback path (feedback='hinf' or 'pid_notch')"
@@ -303,7 +317,10 @@ def design_composite(
                 else _discrete_feedback(K, k_h, variant, fs, prewarp, "ss")
             )
         else:
-            fb_filter = _discrete_feedback(K, k_h, variant, fs, prewarp, "sos")
+            form = "ss" if anti_windup == "tracking" else "sos"
+            fb_filter = _discrete_feedback(K, k_h, variant, fs, prewarp, form)
+        if anti_windup == "tracking":
+            fb_filter = with_tracking(fb_filter)
 
     hyst_inv = model.hysteresis.inverse() if feedforward else None
     inv = inverse if feedforward else None
@@ -329,7 +346,7 @@ def design_composite(
         u_min=float(model.u_min),
         u_max=float(model.u_max),
         inner=variant == "inner",
-        anti_windup=anti_windup,
+        anti_windup=anti_windup is not False,
     )
     if name is None:
         name = _default_name(feedforward, feedback, variant, reference_hz)

@@ -74,12 +74,15 @@ def _dec_sos(r: Reader) -> SosFilter:
 
 
 def _enc_ss(f: StateSpaceFilter) -> dict:
-    return {
+    d = {
         "A": np.asarray(f.A, dtype=np.float64).tolist(),
         "B": np.asarray(f.B, dtype=np.float64).ravel().tolist(),
         "C": np.asarray(f.C, dtype=np.float64).ravel().tolist(),
         "D": float(f.D),
     }
+    if f.tracking is not None:  # written only when set: files without it stay as they were
+        d["tracking"] = np.asarray(f.tracking, dtype=np.float64).tolist()
+    return d
 
 
 def _dec_ss(r: Reader) -> StateSpaceFilter:
@@ -87,9 +90,10 @@ def _dec_ss(r: Reader) -> StateSpaceFilter:
     B = r.matrix("B", ndim=1)
     C = r.matrix("C", ndim=1)
     D = r.float("D")
+    L = r.matrix("tracking", ndim=1) if r.has("tracking") else None
     r.done()
     # the constructor's refusals that name no field (unstable, order too high) are about A
-    return r.build(lambda: StateSpaceFilter(A, B, C, D), field="A")
+    return r.build(lambda: StateSpaceFilter(A, B, C, D, tracking=L), field="A")
 
 
 def _enc_modal(f: ModalFilter) -> dict:

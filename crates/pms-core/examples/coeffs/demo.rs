@@ -25,18 +25,24 @@ pub const PREFILTER_A: &[f64] = &[];
 pub const PREFILTER_B: &[f64] = &[];
 pub const PREFILTER_C: &[f64] = &[];
 pub const PREFILTER_D: f64 = 0.0;
+/// Anti-windup tracking gain L (empty: none; else `StateSpaceCoeffs::with_tracking`).
+pub const PREFILTER_L: &[f64] = &[];
 pub const INVERSE_KIND: u8 = KIND_NONE;
 pub const INVERSE_SOS: &[[f64; 6]] = &[];
 pub const INVERSE_A: &[f64] = &[];
 pub const INVERSE_B: &[f64] = &[];
 pub const INVERSE_C: &[f64] = &[];
 pub const INVERSE_D: f64 = 0.0;
+/// Anti-windup tracking gain L (empty: none; else `StateSpaceCoeffs::with_tracking`).
+pub const INVERSE_L: &[f64] = &[];
 pub const FEEDBACK_KIND: u8 = KIND_SS;
 pub const FEEDBACK_SOS: &[[f64; 6]] = &[];
 pub const FEEDBACK_A: &[f64] = &[1.0];
 pub const FEEDBACK_B: &[f64] = &[0.1];
 pub const FEEDBACK_C: &[f64] = &[1.0];
 pub const FEEDBACK_D: f64 = 0.1;
+/// Anti-windup tracking gain L (empty: none; else `StateSpaceCoeffs::with_tracking`).
+pub const FEEDBACK_L: &[f64] = &[];
 
 // Γ̂ (the controller runs its inverse)
 pub const HYST_PRESENT: bool = true;
@@ -75,6 +81,8 @@ pub const PLANT_LINEAR_A: &[f64] = &[0.8998877622303755, 0.0, 0.0, 0.0, 0.0, 0.0
 pub const PLANT_LINEAR_B: &[f64] = &[0.004745320070280202, -2.388076744965937e-05, -4.081411275896775e-07, -4.157519038114536e-09, -4.2072564005202544e-10, 8.760177636444754e-12, 6.296701216895384e-16, -3.95461031434848e-21, -2.2055279148600487e-27, 1.106250689169647e-33];
 pub const PLANT_LINEAR_C: &[f64] = &[0.0, 0.0, 0.0, 0.0, -2478.0, 0.7412000000000029, 0.14635251600000068, -0.05899344951199817, -0.07167654528851956, 0.011792411610884452];
 pub const PLANT_LINEAR_D: f64 = 0.0;
+/// Anti-windup tracking gain L (empty: none; else `StateSpaceCoeffs::with_tracking`).
+pub const PLANT_LINEAR_L: &[f64] = &[];
 pub const PLANT_HYST_PRESENT: bool = true;
 pub const PLANT_HYST_N: usize = 16;
 pub const PLANT_HYST_U_MIN: f64 = -20.0;

@@ -11,7 +11,11 @@
 /// feedthrough `d`) apart from a `Copy` `state`, and has inherent `advance` and `reset`.
 macro_rules! impl_lookahead {
     ($ty:ty, $state:ty) => {
+        $crate::lti::impl_lookahead!($ty, $state, {});
+    };
+    ($ty:ty, $state:ty, { $($extra:item)* }) => {
         impl $crate::lti::Lookahead for $ty {
+            $($extra)*
             type State = $state;
             #[inline]
             fn peek(&self, u: f64) -> f64 {
@@ -55,7 +59,7 @@ use crate::Process;
 
 /// Why a set of coefficients was refused. Every variant names the parameter it is about
 /// ([`param`](Self::param), also the start of the message): `"sos"` for a biquad cascade,
-/// `"A"`, `"B"`, `"C"`, `"D"` for a state-space model, `"real"` / `"pairs"` / `"D"` for a
+/// `"A"`, `"B"`, `"C"`, `"D"`, `"L"` (tracking gain) for a state-space model, `"real"` / `"pairs"` / `"D"` for a
 /// [`Modal`] form.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LtiError {
@@ -143,6 +147,14 @@ pub trait Lookahead: Process<f64> {
     fn restore(&mut self, s: &Self::State);
     /// Back to the zero state.
     fn reset(&mut self);
+    /// Anti-windup by tracking: after [`advance`](Self::advance), move the state by L·`delta`,
+    /// with `delta` = u applied − u wanted (the part the limit cut off) and L the stepper's
+    /// tracking gain. Returns false, doing nothing, when the stepper has no tracking gain (the
+    /// caller then falls back to conditional integration).
+    fn track(&mut self, delta: f64) -> bool {
+        let _ = delta;
+        false
+    }
 }
 
 /// Either kind of LTI stepper, for callers (the Python bindings) that pick at run time.
@@ -237,6 +249,13 @@ impl Lookahead for Lti {
             Lti::Sos(f) => Lookahead::reset(f),
             Lti::StateSpace(f) => Lookahead::reset(f),
             Lti::Modal(f) => Lookahead::reset(f),
+        }
+    }
+    #[inline]
+    fn track(&mut self, delta: f64) -> bool {
+        match self {
+            Lti::StateSpace(f) => f.track(delta),
+            Lti::Sos(_) | Lti::Modal(_) => false,
         }
     }
 }

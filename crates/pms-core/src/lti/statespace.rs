@@ -29,6 +29,9 @@ pub struct StateSpaceCoeffs<T = f64> {
     b: [T; MAX_ORDER],
     c: [T; MAX_ORDER],
     d: T,
+    /// Anti-windup tracking gain L (zero: none), see [`StateSpaceCoeffs::with_tracking`].
+    l: [T; MAX_ORDER],
+    tracking: bool,
 }
 
 impl StateSpaceCoeffs {
@@ -67,6 +70,8 @@ impl<T: Float> StateSpaceCoeffs<T> {
             b: [T::ZERO; MAX_ORDER],
             c: [T::ZERO; MAX_ORDER],
             d: T::from_f64(d),
+            l: [T::ZERO; MAX_ORDER],
+            tracking: false,
         };
         let put = |dst: &mut [T], src: &[f64]| {
             for (o, v) in dst.iter_mut().zip(src) {
@@ -92,6 +97,45 @@ impl<T: Float> StateSpaceCoeffs<T> {
             }
         }
         Ok(s)
+    }
+
+    /// The same system with an anti-windup tracking gain L (n entries): while the controller's
+    /// output is clipped, x⁺ = A x + B u + L (u_applied − u_wanted), i.e. the state evolves with
+    /// A − L C against the applied output (observer-form anti-windup). The caller chooses L so
+    /// that A − L C is stable (the Python side solves a Riccati equation for it).
+    pub fn with_tracking(mut self, l: &[f64]) -> Result<Self, LtiError> {
+        if l.len() != self.n {
+            return Err(LtiError::Shape { param: "L" });
+        }
+        if l.iter().any(|v| !v.is_finite()) {
+            return Err(LtiError::NonFinite { param: "L" });
+        }
+        let mut gain = [T::ZERO; MAX_ORDER];
+        for (o, v) in gain.iter_mut().zip(l) {
+            *o = T::from_f64(*v);
+            if !o.to_f64().is_finite() {
+                return Err(LtiError::NonFinite { param: "L" });
+            }
+        }
+        self.l = gain;
+        self.tracking = true;
+        Ok(self)
+    }
+
+    /// The tracking gain L (length n), if one was set.
+    pub fn tracking(&self) -> Option<&[T]> {
+        self.tracking.then(|| &self.l[..self.n])
+    }
+
+    /// x ← x + L·delta when a tracking gain is set; returns whether it is.
+    #[inline]
+    pub fn track(&self, state: &mut StateSpaceState<T>, delta: T) -> bool {
+        if self.tracking {
+            for (x, l) in state.x[..self.n].iter_mut().zip(&self.l[..self.n]) {
+                *x = *x + *l * delta;
+            }
+        }
+        self.tracking
     }
 
     /// The order n.
@@ -259,7 +303,12 @@ impl<T: Float> Process<T> for StateSpace<T> {
 }
 
 // peek/advance/save/restore on `coeffs` + a `Copy` state, as every stepper here does
-crate::lti::impl_lookahead!(StateSpace, StateSpaceState);
+crate::lti::impl_lookahead!(StateSpace, StateSpaceState, {
+    #[inline]
+    fn track(&mut self, delta: f64) -> bool {
+        self.coeffs.track(&mut self.state, delta)
+    }
+});
 
 #[cfg(test)]
 mod tests {
@@ -319,6 +368,38 @@ mod tests {
                 assert_eq!(x1, x2, "n = {n}");
             }
         }
+    }
+
+    #[test]
+    fn tracking_gain_moves_the_state_only_when_set() {
+        let s = StateSpaceCoeffs::new(&[1.0], &[1.0], &[2.0], 0.0).unwrap();
+        assert_eq!(s.tracking(), None);
+        let mut x = StateSpaceState::default();
+        assert!(!s.track(&mut x, 3.0));
+        assert_eq!(x.x(1), &[0.0]);
+        let t = s.with_tracking(&[0.25]).unwrap();
+        assert_eq!(t.tracking(), Some(&[0.25][..]));
+        assert!(t.track(&mut x, -4.0));
+        assert_eq!(x.x(1), &[-1.0]);
+        assert_eq!(
+            s.with_tracking(&[1.0, 2.0]),
+            Err(LtiError::Shape { param: "L" })
+        );
+        assert_eq!(
+            s.with_tracking(&[f64::NAN]),
+            Err(LtiError::NonFinite { param: "L" })
+        );
+        // a tracked integrator clipped at its output: x⁺ = x + u + L (u_sat − C x) settles
+        let mut f = StateSpace::new(&[1.0], &[1.0], &[1.0], 0.0).unwrap();
+        f.coeffs = f.coeffs.with_tracking(&[0.5]).unwrap();
+        for _ in 0..200 {
+            let want = f.output_peek();
+            let applied = want.min(1.0);
+            f.advance(0.1);
+            crate::lti::Lookahead::track(&mut f, applied - want);
+        }
+        // fixed point: x = x + 0.1 + 0.5 (1 − x) → x = 1.2 (bounded, not wound up)
+        assert!((f.output_peek() - 1.2).abs() < 1e-12, "{}", f.output_peek());
     }
 
     #[test]
