@@ -175,7 +175,7 @@ def _rs_lti(name: str, f: Any) -> list[str]:
         f"pub const {name}_B: &[f64] = &[{_rs_list(b)}];",
         f"pub const {name}_C: &[f64] = &[{_rs_list(c)}];",
         f"pub const {name}_D: f64 = {_num(d)};",
-        f"/// Anti-windup tracking gain L (empty: none; else `StateSpaceCoeffs::with_tracking`).",
+        "/// Anti-windup tracking gain L (empty: none; else `StateSpaceCoeffs::with_tracking`).",
         f"pub const {name}_L: &[f64] = &[{_rs_list(l)}];",
     ]
     return lines
