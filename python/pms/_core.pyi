@@ -309,12 +309,12 @@ class Plant:
         """
 
 class CompositeController:
-    """u = sat[u_min,u_max](Γ̂⁻¹(Ĝ⁻¹F r) + K(F r − y)), or with `inner=True`
-    u = sat(Γ̂⁻¹(Ĝ⁻¹F r + K e)). Filters (SosFilter / StateSpaceFilter) and the PreisachInverse
+    """u = sat[u_min,u_max](Γ̂⁻¹(Ĝ⁻¹F r + R e) + K e), e = F r − y, or with `inner=True`
+    u = sat(Γ̂⁻¹(Ĝ⁻¹F r + K e + R e)); R (`inner_feedback`, µm/µm) is optional. Filters (SosFilter / StateSpaceFilter) and the PreisachInverse
     are copied in with their current state. Any block may be None (see the module docs of
     `pms_core::composite`): no F → r_f = r; no inverse filter → Γ̂⁻¹ gets r_f; neither
     inverse → feedback only; no feedback → feed-forward only. Anti-windup is conditional
-    integration of K. A NaN / inf passed to `step` holds the last u and latches `fault`.
+    integration of K and of R. A NaN / inf passed to `step` holds the last u and latches `fault`.
 
     u never leaves [u_min, u_max] and is never NaN; `step` allocates nothing.
     """
@@ -330,9 +330,11 @@ class CompositeController:
         u_max: float,
         inner: bool = False,
         anti_windup: bool = True,
+        inner_feedback: SosFilter | StateSpaceFilter | ModalFilter | None = None,
     ) -> None:
         """The controller from its blocks: F (`prefilter`), Ĝ⁻¹F (`inverse_filter`), Γ̂⁻¹
-        (`hysteresis_inverse`) and K (`feedback`), saturating to [u_min, u_max] V."""
+        (`hysteresis_inverse`), K (`feedback`) and R (`inner_feedback`, added into Γ̂⁻¹'s µm
+        target in either variant), saturating to [u_min, u_max] V."""
     def step(self, r: float, y: float) -> float:
         """One sample: reference r (µm) and measurement y (µm) → u (V). Non-finite r or y: the
         last u is held, no state moves and `fault` latches (until `reset`).
@@ -374,6 +376,9 @@ class CompositeController:
     @property
     def feedback(self) -> SosFilter | StateSpaceFilter | ModalFilter | None:
         """The feedback K (a copy), or None."""
+    @property
+    def inner_feedback(self) -> SosFilter | StateSpaceFilter | ModalFilter | None:
+        """The inner feedback R (a copy), or None."""
 
 def closed_loop(
     plant: Plant,

@@ -72,6 +72,12 @@ def controller_parts(obj: Any) -> dict[str, Any]:
         fs = getattr(obj, "fs", None)
         obj = obj.core
     if isinstance(obj, CompositeController):
+        if obj.inner_feedback is not None:
+            raise ValueError(
+                "inner_feedback: the coefficient export has no block for the inner feedback R "
+                "(the resonant tone terms beside an outer K); design without reject_tones_hz "
+                "(or with variant='inner', where they are part of K) to export"
+            )
         hi = obj.hysteresis_inverse
         parts = {
             "prefilter": obj.prefilter,

@@ -3,9 +3,15 @@
 //! ```text
 //! r ──F──────────────▶ r_f ──(+)── e = r_f − y ──K──▶ u_fb
 //! r ──Ĝ⁻¹F──▶ v_ff                 −y
-//! outer (default): u = sat[u_min,u_max]( Γ̂⁻¹(v_ff) + K(e) )      K in volts
-//! inner:           u = sat[u_min,u_max]( Γ̂⁻¹(v_ff + K(e)) )      K in µm
+//! outer (default): u = sat[u_min,u_max]( Γ̂⁻¹(v_ff + R(e)) + K(e) )   K in volts, R in µm
+//! inner:           u = sat[u_min,u_max]( Γ̂⁻¹(v_ff + K(e) + R(e)) )   K and R in µm
 //! ```
+//!
+//! R is an optional second feedback on the same error (see
+//! [`Composite::with_inner_feedback`]); it always adds into Γ̂⁻¹'s µm target, so in the outer
+//! variant the paper's K stays in volts while R (e.g. resonant terms that reject output tones)
+//! acts through the hysteresis inverse, which undoes Γ's local slope. Without R the two lines
+//! are the paper's and the inner variant.
 //!
 //! Missing blocks: no F → r_f = r; no Ĝ⁻¹F → v_ff = r_f when a Γ̂⁻¹ is given (static hysteresis
 //! compensation), else no feed-forward at all (v_ff = 0, u = sat(K e)); no Γ̂⁻¹ → the feed-forward
@@ -18,7 +24,9 @@
 //! K's structure or the sign of its gain); otherwise the saved state is restored and K holds
 //! still for that sample. For an integrator or PI this is classic conditional integration; for a
 //! general H∞ controller it freezes the modes only while they would wind up, and recovery after
-//! saturation starts from a state that still matches the last unsaturated operation. A
+//! saturation starts from a state that still matches the last unsaturated operation. R is
+//! treated the same way, on its own output; since R passes through Γ̂⁻¹, Γ̂⁻¹ clamping at its
+//! range counts as saturation for R in both variants. A
 //! back-calculation scheme would need a tracking gain tuned per controller, which a generic
 //! library cannot choose.
 //!
@@ -38,12 +46,14 @@ pub struct CompositeConfig {
     pub u_min: f64,
     /// Upper amplifier limit (V).
     pub u_max: f64,
-    /// Feedback inside the hysteresis inverse (K output in µm) instead of outside (in V).
+    /// Feedback K inside the hysteresis inverse (K output in µm) instead of outside (in V).
+    /// (The inner feedback R is always inside.)
     pub inner: bool,
     /// Conditional integration of K while u is saturated.
     pub anti_windup: bool,
     /// Where Γ̂⁻¹ itself clamps its output (its input range; ±∞ if it does not). In the inner
-    /// variant K's signal passes through Γ̂⁻¹, so saturation there counts as saturation too.
+    /// variant K's signal passes through Γ̂⁻¹, so saturation there counts as saturation too
+    /// (and always for R's).
     pub hysteresis_range: (f64, f64),
 }
 
@@ -61,13 +71,14 @@ impl CompositeConfig {
 }
 
 /// The composite controller: prefilter `F`, feed-forward inverse `G` (Ĝ⁻¹F), hysteresis inverse
-/// `H` (Γ̂⁻¹) and feedback `K`, each optional.
+/// `H` (Γ̂⁻¹), feedback `K` and inner feedback `R` (of the same type as K), each optional.
 #[derive(Clone, Debug)]
 pub struct Composite<F, G, H, K> {
     prefilter: Option<F>,
     inverse: Option<G>,
     hysteresis_inverse: Option<H>,
     feedback: Option<K>,
+    inner_feedback: Option<K>,
     cfg: CompositeConfig,
     fault: bool,
     u_last: f64,
@@ -97,11 +108,20 @@ where
             inverse,
             hysteresis_inverse,
             feedback,
+            inner_feedback: None,
             cfg,
             fault: false,
             u_last: Self::safe_start(&cfg),
             r_f_last: 0.0,
         })
+    }
+
+    /// The same controller with a second feedback R on the same error e = r_f − y, whose
+    /// output (µm) adds into Γ̂⁻¹'s target in either variant (into the feed-forward signal when
+    /// there is no Γ̂⁻¹). `None` removes it. Anti-windup holds R as it holds K.
+    pub fn with_inner_feedback(mut self, inner_feedback: Option<K>) -> Self {
+        self.inner_feedback = inner_feedback;
+        self
     }
 
     /// 0 V if it is inside the range, else the nearer limit.
@@ -129,6 +149,10 @@ where
     /// The feedback K, if any.
     pub fn feedback(&self) -> Option<&K> {
         self.feedback.as_ref()
+    }
+    /// The inner feedback R, if any.
+    pub fn inner_feedback(&self) -> Option<&K> {
+        self.inner_feedback.as_ref()
     }
 
     /// Whether a non-finite input (or output) has been seen since the last reset.
@@ -167,30 +191,42 @@ where
         };
         let e = r_f - y;
         let fb = self.feedback.as_ref().map_or(0.0, |k| k.peek(e));
-        let raw = match (&mut self.hysteresis_inverse, self.cfg.inner) {
-            (Some(h), true) => h.process(v_ff + fb),
-            (Some(h), false) => h.process(v_ff) + fb,
-            (None, _) => v_ff + fb,
+        let fr = self.inner_feedback.as_ref().map_or(0.0, |k| k.peek(e));
+        // raw: u before the limits; h_out: what Γ̂⁻¹ gave (R's signal passes through it)
+        let (raw, h_out) = match (&mut self.hysteresis_inverse, self.cfg.inner) {
+            (Some(h), true) => {
+                let v = h.process(v_ff + fb + fr);
+                (v, v)
+            }
+            (Some(h), false) => {
+                let v = h.process(v_ff + fr);
+                (v + fb, v)
+            }
+            (None, _) => (v_ff + fb + fr, 0.0),
+        };
+        let aw = self.cfg.anti_windup;
+        let (h_lo, h_hi) = if self.hysteresis_inverse.is_some() {
+            self.cfg.hysteresis_range
+        } else {
+            (f64::NEG_INFINITY, f64::INFINITY)
         };
         if let Some(k) = &mut self.feedback {
-            let (h_lo, h_hi) = if self.cfg.inner && self.hysteresis_inverse.is_some() {
-                self.cfg.hysteresis_range
+            let (k_lo, k_hi) = if self.cfg.inner {
+                (lo.max(h_lo), hi.min(h_hi))
             } else {
-                (f64::NEG_INFINITY, f64::INFINITY)
+                (lo, hi)
             };
-            let high = raw >= hi.min(h_hi);
-            let low = raw <= lo.max(h_lo);
-            if self.cfg.anti_windup && (high || low) {
-                // Conditional integration: keep the update only if it does not push further out.
-                let saved = k.save();
-                k.advance(e);
-                let next = k.peek(e);
-                if (high && next > fb) || (low && next < fb) {
-                    k.restore(&saved);
-                }
-            } else {
-                k.advance(e);
-            }
+            guarded_advance(k, e, fb, aw, raw >= k_hi, raw <= k_lo);
+        }
+        if let Some(r) = &mut self.inner_feedback {
+            guarded_advance(
+                r,
+                e,
+                fr,
+                aw,
+                raw >= hi || h_out >= h_hi,
+                raw <= lo || h_out <= h_lo,
+            );
         }
         if !raw.is_finite() {
             self.fault = true;
@@ -224,6 +260,9 @@ where
         if let Some(k) = &mut self.feedback {
             Lookahead::reset(k);
         }
+        if let Some(r) = &mut self.inner_feedback {
+            Lookahead::reset(r);
+        }
         self.fault = false;
         self.u_last = Self::safe_start(&self.cfg);
         self.r_f_last = 0.0;
@@ -241,6 +280,23 @@ where
     #[inline]
     fn process(&mut self, (r, y): (f64, f64)) -> f64 {
         self.step(r, y)
+    }
+}
+
+/// Advance a feedback `k` whose output this sample was `out`, with conditional integration:
+/// while `high` (`low`), an update that would raise (lower) its output for the same error is
+/// undone and the state held for this sample.
+#[inline(always)]
+fn guarded_advance<K: Lookahead>(k: &mut K, e: f64, out: f64, aw: bool, high: bool, low: bool) {
+    if aw && (high || low) {
+        let saved = k.save();
+        k.advance(e);
+        let next = k.peek(e);
+        if (high && next > out) || (low && next < out) {
+            k.restore(&saved);
+        }
+    } else {
+        k.advance(e);
     }
 }
 

@@ -283,3 +283,99 @@ fn inner_variant_sees_saturation_inside_the_hysteresis_inverse() {
     assert!(run((-20.0, 100.0)) <= 1);
     assert!(run((f64::NEG_INFINITY, f64::INFINITY)) > 100);
 }
+
+#[test]
+fn inner_feedback_adds_into_the_hysteresis_inverse_target() {
+    for inner in [false, true] {
+        let mut c = controller(inner, true, -1e6, 1e6).with_inner_feedback(Some(pi(0.7, 0.02)));
+        assert!(c.inner_feedback().is_some());
+        let (mut f, mut g, mut k, mut rk) = (prefilter(), inverse(), pi(0.3, 0.05), pi(0.7, 0.02));
+        for (i, r) in signal(300).into_iter().enumerate() {
+            let y = 0.9 * r + libm::cos(i as f64);
+            let r_f = f.process(r);
+            let v = g.process(r);
+            let e = r_f - y;
+            let (fb, fr) = (k.process(e), rk.process(e));
+            let want = if inner {
+                2.0 * (v + fb + fr)
+            } else {
+                2.0 * (v + fr) + fb
+            };
+            assert_eq!(c.step(r, y), want);
+        }
+        // reset puts R back to rest too: the run repeats exactly
+        let mut twin = controller(inner, true, -1e6, 1e6).with_inner_feedback(Some(pi(0.7, 0.02)));
+        c.reset();
+        for r in signal(100) {
+            assert_eq!(c.step(r, 0.8 * r), twin.step(r, 0.8 * r));
+        }
+        // removing R gives the controller without it
+        let mut plain = controller(inner, true, -1e6, 1e6);
+        let mut none = controller(inner, true, -1e6, 1e6).with_inner_feedback(None);
+        for r in signal(100) {
+            assert_eq!(none.step(r, 0.8 * r), plain.step(r, 0.8 * r));
+        }
+    }
+}
+
+#[test]
+fn inner_feedback_without_hysteresis_inverse_adds_to_the_feedforward_signal() {
+    let cfg = CompositeConfig::new(-1e6, 1e6);
+    let mut c: Ctl = Composite::new(None, Some(inverse()), None, Some(pi(0.3, 0.05)), cfg)
+        .unwrap()
+        .with_inner_feedback(Some(pi(0.0, 0.1)));
+    let (mut g, mut k, mut rk) = (inverse(), pi(0.3, 0.05), pi(0.0, 0.1));
+    for r in signal(100) {
+        let e = r - 0.5 * r;
+        assert_eq!(
+            c.step(r, 0.5 * r),
+            g.process(r) + k.process(e) + rk.process(e)
+        );
+    }
+}
+
+#[test]
+fn inner_feedback_anti_windup_in_the_outer_variant() {
+    // Outer variant, Γ̂⁻¹ clamps at 100 V (amplifier 120 V). R (an integrator, µm) passes
+    // through Γ̂⁻¹: it must stop winding when Γ̂⁻¹ clamps, although u itself is below 120 V.
+    // K (volts, outside Γ̂⁻¹) only stops at the amplifier limit.
+    let run = |aw: bool| {
+        let cfg = CompositeConfig {
+            anti_windup: aw,
+            hysteresis_range: (-20.0, 100.0),
+            ..CompositeConfig::new(-20.0, 120.0)
+        };
+        let mut c: Composite<Sos, Sos, ClampedGain, StateSpace> =
+            Composite::new(None, None, Some(ClampedGain(1.0, -20.0, 100.0)), None, cfg)
+                .unwrap()
+                .with_inner_feedback(Some(pi(0.0, 1.0)));
+        for _ in 0..200 {
+            c.step(50.0, 0.0);
+        }
+        // how long until u leaves the limit once the error reverses
+        (0..1000).find(|_| c.step(0.0, 1.0) < 100.0).unwrap_or(1000)
+    };
+    assert!(run(true) <= 1, "{}", run(true));
+    assert!(run(false) > 100);
+    // with K in volts beside R, K winds only up to the amplifier limit
+    let cfg = CompositeConfig {
+        hysteresis_range: (-20.0, 100.0),
+        ..CompositeConfig::new(-20.0, 120.0)
+    };
+    let mut c: Composite<Sos, Sos, ClampedGain, StateSpace> = Composite::new(
+        None,
+        None,
+        Some(ClampedGain(1.0, -20.0, 100.0)),
+        Some(pi(0.0, 0.1)),
+        cfg,
+    )
+    .unwrap()
+    .with_inner_feedback(Some(pi(0.0, 1.0)));
+    for _ in 0..400 {
+        c.step(50.0, 0.0);
+    }
+    assert_eq!(c.last_u(), 120.0);
+    // R held at Γ̂⁻¹'s clamp (≈ 100), K at the rest (≈ 20): both leave their limits at once
+    let steps = (0..1000).find(|_| c.step(0.0, 1.0) < 120.0).unwrap_or(1000);
+    assert!(steps <= 1, "{steps}");
+}

@@ -17,7 +17,11 @@ fn plant_and_controller_steps_do_not_allocate() {
     let sos = || Lti::Sos(Sos::new(&[[0.04, 0.08, 0.04, 1.0, -1.4, 0.56]]).unwrap());
     let k = Lti::StateSpace(StateSpace::new(&[1.0], &[0.05], &[1.0], 0.3).unwrap());
     let cfg = CompositeConfig::new(-20.0, 120.0);
-    let mut c = Composite::new(Some(sos()), Some(sos()), Some(Gain(2.0)), Some(k), cfg).unwrap();
+    let r_fb = Lti::StateSpace(StateSpace::new(&[0.99], &[0.01], &[1.0], 0.1).unwrap());
+    // outer K in volts plus the inner feedback R through the hysteresis inverse
+    let mut c = Composite::new(Some(sos()), Some(sos()), Some(Gain(2.0)), Some(k), cfg)
+        .unwrap()
+        .with_inner_feedback(Some(r_fb));
     let lin = Lti::StateSpace(StateSpace::new(&[0.8], &[0.2], &[1.0], 0.0).unwrap());
     let mut p = Plant::new(Play::new(3.0, 0.6), lin, -20.0, 120.0).unwrap();
     let r: Vec<f64> = (0..2000)

@@ -18,12 +18,12 @@ type Trace<'py> = (
     Bound<'py, PyArray1<f64>>,
 );
 
-/// u = sat[u_min,u_max](Γ̂⁻¹(Ĝ⁻¹F r) + K(F r − y)), or with `inner=True`
-/// u = sat(Γ̂⁻¹(Ĝ⁻¹F r + K e)). Filters (SosFilter / StateSpaceFilter) and the PreisachInverse
+/// u = sat[u_min,u_max](Γ̂⁻¹(Ĝ⁻¹F r + R e) + K e), e = F r − y, or with `inner=True`
+/// u = sat(Γ̂⁻¹(Ĝ⁻¹F r + K e + R e)); R (`inner_feedback`, µm/µm) is optional. Filters (SosFilter / StateSpaceFilter) and the PreisachInverse
 /// are copied in with their current state. Any block may be None (see the module docs of
 /// `pms_core::composite`): no F → r_f = r; no inverse filter → Γ̂⁻¹ gets r_f; neither
 /// inverse → feedback only; no feedback → feed-forward only. Anti-windup is conditional
-/// integration of K. A NaN / inf passed to `step` holds the last u and latches `fault`.
+/// integration of K and of R. A NaN / inf passed to `step` holds the last u and latches `fault`.
 #[pyclass(name = "CompositeController", module = "pms._core")]
 #[derive(Clone)]
 pub struct PyCompositeController {
@@ -41,7 +41,8 @@ fn opt_lti(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<Lti>> 
 impl PyCompositeController {
     #[new]
     #[pyo3(signature = (*, prefilter=None, inverse_filter=None, hysteresis_inverse=None,
-                        feedback=None, u_min, u_max, inner=false, anti_windup=true))]
+                        feedback=None, u_min, u_max, inner=false, anti_windup=true,
+                        inner_feedback=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         prefilter: Option<&Bound<'_, PyAny>>,
@@ -52,12 +53,14 @@ impl PyCompositeController {
         u_max: f64,
         inner: bool,
         anti_windup: bool,
+        inner_feedback: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         finite(u_min, "u_min")?;
         finite(u_max, "u_max")?;
         let f = opt_lti(prefilter, "prefilter")?;
         let g = opt_lti(inverse_filter, "inverse_filter")?;
         let k = opt_lti(feedback, "feedback")?;
+        let r = opt_lti(inner_feedback, "inner_feedback")?;
         let h = match hysteresis_inverse {
             Some(o) if !o.is_none() => Some(
                 o.cast::<PyPreisachInverse>()
@@ -83,7 +86,9 @@ impl PyCompositeController {
         let inner = Composite::new(f, g, h, k, cfg).map_err(|e| {
             PyValueError::new_err(format!("{e} (got u_min={u_min}, u_max={u_max})"))
         })?;
-        Ok(PyCompositeController { inner })
+        Ok(PyCompositeController {
+            inner: inner.with_inner_feedback(r),
+        })
     }
 
     /// One sample: reference r (µm) and measurement y (µm) → u (V). Non-finite r or y: the
@@ -175,6 +180,14 @@ impl PyCompositeController {
     fn feedback<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
         self.inner.feedback().map(|f| lti_to_py(py, f)).transpose()
     }
+    /// The inner feedback R (a copy), or None.
+    #[getter]
+    fn inner_feedback<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.inner
+            .inner_feedback()
+            .map(|f| lti_to_py(py, f))
+            .transpose()
+    }
     /// The last control output u (V).
     #[getter]
     fn last_u(&self) -> f64 {
@@ -183,8 +196,12 @@ impl PyCompositeController {
     fn __repr__(&self) -> String {
         let c = self.inner.config();
         format!(
-            "CompositeController(u_min={}, u_max={}, inner={}, anti_windup={})",
-            c.u_min, c.u_max, c.inner, c.anti_windup
+            "CompositeController(u_min={}, u_max={}, inner={}, anti_windup={}, inner_feedback={})",
+            c.u_min,
+            c.u_max,
+            c.inner,
+            c.anti_windup,
+            self.inner.inner_feedback().is_some()
         )
     }
 }

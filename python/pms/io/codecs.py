@@ -127,6 +127,7 @@ def _enc_composite(c: CompositeController) -> dict:
         "inverse_filter": c.inverse_filter,
         "hysteresis": None if hi is None else hi.forward,
         "feedback": c.feedback,
+        "inner_feedback": c.inner_feedback,
         "u_min": c.u_min,
         "u_max": c.u_max,
         "inner": c.inner,
@@ -136,6 +137,8 @@ def _enc_composite(c: CompositeController) -> dict:
 
 def _dec_composite(r: Reader) -> CompositeController:
     f, g, k = r.value("prefilter"), r.value("inverse_filter"), r.value("feedback")
+    # files from before the inner feedback have no such field: none
+    r_fb = r.value("inner_feedback") if r.has("inner_feedback") else None
     h = r.optional("hysteresis", (Preisach,))  # its method is called here
     u_min, u_max = r.float("u_min"), r.float("u_max")
     inner, aw = r.bool("inner"), r.bool("anti_windup")  # the binding would take 0 / 1 as well
@@ -150,6 +153,7 @@ def _dec_composite(r: Reader) -> CompositeController:
             u_max=u_max,
             inner=inner,
             anti_windup=aw,
+            inner_feedback=r_fb,
         )
     )
 
