@@ -86,8 +86,9 @@ def _reference_loop(bench, ctrl, r, noise):
 
     Per sample k: the controller takes r[k + preview] (held at the end); r_f = F r and
     v = (Ĝ⁻¹F) r run in parallel on it; it sees y[k] + n[k], y[k] = C x[k] of the ZOH plant;
-    u[k] = sat(Γ̂⁻¹(v) + K e) (outer) or sat(Γ̂⁻¹(v + K e)) (inner); K's state update is kept
-    while u is saturated only if it does not drive K's output further into the limit
+    u[k] = sat(Γ̂⁻¹(v + R e) + K e) (outer) or sat(Γ̂⁻¹(v + K e + R e)) (inner), R the inner
+    feedback if any; K's (R's) state update is kept while u (or, for R and the inner K,
+    Γ̂⁻¹'s output) is saturated only if it does not drive its output further into the limit
     (conditional integration); then the plant steps with Γ(clamp u[k]).
     """
     hyst = bench.hysteresis.copy()
@@ -99,6 +100,7 @@ def _reference_loop(bench, ctrl, r, noise):
     if Hi is not None:
         Hi.reset()
     K = _lin(ctrl.feedback) if ctrl.feedback is not None else None
+    R = _lin(ctrl.inner_feedback) if ctrl.inner_feedback is not None else None
     hi_lo, hi_hi = ctrl.model.hysteresis.u_min, ctrl.model.hysteresis.u_max
     n = r.size
     y, u, rf = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -108,33 +110,51 @@ def _reference_loop(bench, ctrl, r, noise):
         rf[k] = F.step(rk)
         e = rf[k] - (y[k] + noise[k])
         fb = K.peek(e) if K is not None else 0.0
+        fr = R.peek(e) if R is not None else 0.0
+        h_out = 0.0
         if Gi is None:
-            raw = fb
+            raw = fb + fr
         elif ctrl.variant == "inner":
-            raw = float(Hi.apply(np.array([Gi.step(rk) + fb]))[0])
+            raw = h_out = float(Hi.apply(np.array([Gi.step(rk) + fb + fr]))[0])
         else:
-            raw = float(Hi.apply(np.array([Gi.step(rk)]))[0]) + fb
+            h_out = float(Hi.apply(np.array([Gi.step(rk) + fr]))[0])
+            raw = h_out + fb
+        top, bottom = bench.u_max, bench.u_min
         if K is not None:
-            top, bottom = bench.u_max, bench.u_min
             if ctrl.variant == "inner" and Gi is not None:
-                top, bottom = min(top, hi_hi), max(bottom, hi_lo)
-            high, low = raw >= top, raw <= bottom
-            saved = K.zi.copy()
-            K.step(e)
-            if (high or low) and ((high and K.peek(e) > fb) or (low and K.peek(e) < fb)):
-                K.zi = saved
+                _hold(K, e, fb, raw >= min(top, hi_hi), raw <= max(bottom, hi_lo))
+            else:
+                _hold(K, e, fb, raw >= top, raw <= bottom)
+        if R is not None:
+            _hold(R, e, fr, raw >= top or h_out >= hi_hi, raw <= bottom or h_out <= hi_lo)
         u[k] = min(max(raw, bench.u_min), bench.u_max)
         plant.step(float(hyst.apply(np.array([u[k]]))[0]))
     return y, u, rf
 
 
-@pytest.mark.parametrize("variant", ["outer", "inner"])
+def _hold(K, e, out, high, low):
+    """Advance K with conditional integration (see _reference_loop)."""
+    saved = K.zi.copy()
+    K.step(e)
+    if (high and K.peek(e) > out) or (low and K.peek(e) < out):
+        K.zi = saved
+
+
+@pytest.mark.parametrize("variant", ["outer", "inner", "outer_tones"])
 def test_rust_loop_matches_python_reference(model, bench, paper_feedback, variant):
     # A 600 Hz pre-filter makes the 40 µm step drive u into both limits, so the saturation
-    # and the anti-windup logic are compared too.
+    # and the anti-windup logic are compared too. "outer_tones": the paper's outer loop with
+    # resonant terms at 73 / 120 Hz, which run as the inner feedback R into Γ̂⁻¹'s target.
+    tones = (73.0, 120.0) if variant == "outer_tones" else None
     ctrl = design_composite(
-        model, FS, variant=variant, feedback_design=paper_feedback, prefilter_hz=600.0
+        model,
+        FS,
+        variant="outer" if tones else variant,
+        feedback_design=paper_feedback,
+        prefilter_hz=600.0,
+        reject_tones_hz=tones,
     )
+    assert (ctrl.inner_feedback is not None) == (tones is not None)
     from pms.paper.scenarios import SCENARIOS
 
     # 1200 samples: up to 20 µm, then to 60 µm
@@ -340,3 +360,116 @@ def test_feedback_whose_sampled_loop_fails_inside_the_sector_is_refused(model, p
     assert ctrl_ok.summary()["discrete_stable_over_sector"]
     with pytest.raises(DesignInfeasible, match=r"unstable at .* × k_h inside the hysteresis"):
         design_composite(model, FS, feedback_design=hot, prefilter_hz=250.0)
+
+
+# ----------------------------------------------------------------------------------------------
+# the outer loop's second, inner feedback path (resonant tone terms into Γ̂⁻¹'s target)
+
+TONES = (73.0, 120.0)
+
+
+@pytest.fixture(scope="module")
+def outer_tones(model, paper_feedback, ff):
+    return design_composite(
+        model,
+        FS,
+        feedback_design=paper_feedback,
+        feedforward_design=ff,
+        prefilter_hz=250.0,
+        reject_tones_hz=TONES,
+    )
+
+
+def test_outer_variant_keeps_k_in_volts_and_runs_the_tones_inside(
+    model, paper_feedback, ff, outer_tones, composite
+):
+    c = outer_tones
+    assert c.variant == "outer" and not c.core.inner
+    # K as it runs is the plain synthesised K, the same filter as without tones
+    np.testing.assert_array_equal(c.feedback.sos, composite.feedback.sos)
+    assert composite.inner_feedback is None and composite.core.inner_feedback is None
+    # R = k_h · (the resonant terms), in µm/µm, with a pole pair on each tone (sampled)
+    R = c.core.inner_feedback
+    assert R is not None and c.summary()["inner_feedback"]
+    poles = np.linalg.eigvals(np.asarray(R.A))
+    tone_hz = np.sort(np.abs(np.angle(poles[poles.imag > 0])) * FS / (2 * np.pi))
+    np.testing.assert_allclose(tone_hz, TONES, rtol=1e-6)
+    # the design loop's S (K + R) is zero-ish at the tones
+    assert np.max(c.sensitivity(TONES)) < 0.012
+    # the inner variant keeps the tones in its K: no second path
+    inner = design_composite(
+        model,
+        FS,
+        variant="inner",
+        feedback_design=paper_feedback,
+        feedforward_design=ff,
+        prefilter_hz=250.0,
+        reject_tones_hz=TONES,
+    )
+    assert inner.inner_feedback is None and inner.core.inner_feedback is None
+
+
+def test_sector_check_covers_the_combined_loop(outer_tones, model):
+    """discrete_loop_radius(k) of the outer design with R is that of G·(k K + (k/k_h) R), built
+    independently with python-control."""
+    import control as ct
+
+    c = outer_tones
+    Ap, Bp, Cp, Dp = model.zoh_matrices(FS)
+    G = ct.ss(Ap, Bp, Cp, Dp, 1 / FS)
+    num, den = sg.sos2tf(c.feedback.sos)
+    Kd = ct.tf(num, den, 1 / FS)
+    R = c.inner_feedback
+    Rd = ct.ss(R.A, np.reshape(R.B, (-1, 1)), np.reshape(R.C, (1, -1)), R.D, 1 / FS)
+    k_lo, k_hi = c.sector()
+    for k in (k_lo, k_hi, 30 * k_hi):
+        ref = np.max(np.abs(ct.poles(ct.feedback(G * (k * Kd + (k / c.k_h) * Rd), 1))))
+        assert c.discrete_loop_radius(k) == pytest.approx(ref, abs=1e-9)
+    assert c.summary()["discrete_stable_over_sector"]
+    # the check sees the second path: with R alone scaled up 40× the loop fails
+    assert c.discrete_loop_radius(30 * k_hi) > 1
+    from pms import _core
+    from pms.design.composite import _loop_radius
+
+    R40 = _core.StateSpaceFilter(R.A, R.B, 40 * np.asarray(R.C), 40 * R.D)
+    radius = _loop_radius(model, FS, c.feedback, c.k_h, "outer", k_hi, R40)
+    ref = np.max(np.abs(ct.poles(ct.feedback(G * (k_hi * Kd + 40 * (k_hi / c.k_h) * Rd), 1))))
+    assert radius == pytest.approx(ref, abs=1e-9) and radius > 1
+
+
+def test_inner_feedback_survives_the_file_codec_and_pickle(outer_tones, bench, tmp_path):
+    import pickle
+
+    import pms
+
+    r = 40.0 + 10.0 * np.sin(2 * np.pi * 20.0 * np.arange(2000) / FS)
+    y = 0.98 * r + 0.2 * np.sin(2 * np.pi * 120.0 * np.arange(2000) / FS)
+    c0 = outer_tones.core.copy()
+    c0.reset()
+    want = c0.apply(r, y)
+    path = tmp_path / "ctrl.json"
+    pms.save(outer_tones.core, path)
+    for c in (pms.load(path), pickle.loads(pickle.dumps(outer_tones.core))):
+        assert c.inner_feedback is not None and not c.inner
+        np.testing.assert_array_equal(c.inner_feedback.A, outer_tones.core.inner_feedback.A)
+        c.reset()
+        np.testing.assert_array_equal(c.apply(r, y), want)
+    # a file written before the inner feedback existed (no such field) loads without one
+    import json
+
+    d = json.loads(path.read_text())
+    body = next(v for v in d.values() if isinstance(v, dict) and "inner_feedback" in v)
+    del body["inner_feedback"]
+    path.write_text(json.dumps(d))
+    assert pms.load(path).inner_feedback is None
+
+
+def test_inner_feedback_bad_input(outer_tones):
+    from pms import _core
+    from pms.export import controller_parts
+
+    with pytest.raises(TypeError, match="inner_feedback must be a SosFilter"):
+        _core.CompositeController(inner_feedback="R", u_min=-20.0, u_max=120.0)
+    # the coefficient export has no block for R: refused by name, not dropped silently
+    with pytest.raises(ValueError, match="inner_feedback"):
+        controller_parts(outer_tones)

@@ -94,18 +94,20 @@ def test_inner_loop_rejects_the_vibration(model, paper_feedback, ff, vibrating_b
     assert after < 0.1 * before
 
 
-def test_outer_loop_removes_the_tone_but_not_its_sidebands(
+def test_outer_loop_rejects_the_tone_and_its_sidebands_through_the_inner_path(
     model, paper_feedback, ff, vibrating_bench
 ):
-    """The paper's outer loop adds the cancelling voltage after Γ̂⁻¹, so it passes through Γ,
-    whose local slope the 20 Hz scan modulates at 40 Hz: the 120 Hz line goes, sidebands at
-    120 ± 40 Hz stay (why pms reproduce's outer rows gain less than the inner ones)."""
-    _, before = _run(model, paper_feedback, ff, vibrating_bench, "outer", None)
-    _, after = _run(model, paper_feedback, ff, vibrating_bench, "outer", TONES)
-    # measured: 120 Hz 0.133 → < 0.01 µm; 80 / 160 Hz 0.021 / 0.044 µm after
+    """The paper's outer loop keeps K in volts after Γ̂⁻¹; the resonant terms run as the inner
+    feedback R into Γ̂⁻¹'s target. A cancelling voltage added after Γ̂⁻¹ would meet Γ's local
+    slope, which the 20 Hz scan modulates at 40 Hz, and leave sidebands at 120 ± 40 Hz
+    (measured 0.021 / 0.044 µm when the tones were part of the outer K); through Γ̂⁻¹ they go."""
+    rms0, before = _run(model, paper_feedback, ff, vibrating_bench, "outer", None)
+    rms1, after = _run(model, paper_feedback, ff, vibrating_bench, "outer", TONES)
+    # measured: RMS 0.1055 → 0.0091 µm; 120 Hz 0.133 → 0.0014, 80 / 160 Hz 0.0009 / 0.0008
     assert before[120] > 0.1
-    assert after[120] < 0.1 * before[120]
-    assert min(after[80], after[160]) > 0.01
+    assert after[120] < 0.003
+    assert max(after[80], after[160]) < 0.003
+    assert rms1 < 0.15 * rms0
 
 
 def test_design_reports_what_it_cannot_do(model, paper_feedback):

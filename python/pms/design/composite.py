@@ -1,7 +1,7 @@
 """The composite controller (paper §3–4, Fig. 10): design in Python, stepping in Rust.
 
-    u = sat[u_min, u_max]( Γ̂⁻¹(Ĝ⁻¹ F r) + K_FB (F r − y) )        variant="outer" (the paper)
-    u = Γ̂⁻¹( Ĝ⁻¹ F r + K_in (F r − y) ),  K_in = k_h · K_FB         variant="inner"
+    u = sat[u_min, u_max]( Γ̂⁻¹(Ĝ⁻¹ F r + R e) + K_FB e ),  e = F r − y     variant="outer"
+    u = Γ̂⁻¹( Ĝ⁻¹ F r + K_in e ),  K_in = k_h · (K_FB + R_FB)                variant="inner"
 
 F is the pre-filter that makes Ĝ⁻¹F proper and that the feedback compares y with; Ĝ⁻¹ is the
 sampled-plant inverse of :mod:`pms.design.feedforward` (ZPETC-like, a few samples of delay,
@@ -10,6 +10,14 @@ which F carries, so e = F r − y measures the truth). K_FB comes from
 :mod:`pms.design.pid`. In the inner variant the feedback adds to the µm-valued target of Γ̂⁻¹,
 so the plant it sees is Γ∘Γ̂⁻¹∘G ≈ G and its gain is scaled by k_h to keep the designed loop
 k_h·G·K_FB.
+
+R is the resonant tone terms of ``reject_tones_hz`` (:mod:`pms.design.tones`), R = k_h·R_FB
+in µm/µm. In the inner variant they are part of K; in the outer (the paper's architecture) K
+stays in volts and R runs as a second feedback into Γ̂⁻¹'s target
+(``CompositeController(inner_feedback=)``): a tone's cancelling signal must reach y through Γ,
+and only through Γ̂⁻¹ does it meet Γ's local slope undone (a voltage added after Γ̂⁻¹ is
+modulated by the scan and leaves sidebands at f ± 2 f_scan). The sampled loop the design is
+checked on is G·(k K_FB + (k/k_h) R) over the hysteresis sector k ∈ [k_min, k_max].
 
 Everything is designed here and handed to ``pms._core.CompositeController``; the loop with a
 bench's own plant steps in Rust (:mod:`pms.simulate`).
@@ -22,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
+import scipy.linalg
 
 from pms import _core, synthesis
 from pms._checks import check_fs
@@ -43,7 +52,10 @@ class CompositeDesign:
     """A designed controller: the Rust ``CompositeController`` plus the designs behind it.
 
     ``feedback_tf`` is the continuous feedback K (V/µm, u = K (F r − y)) that the design
-    assumed, or None; ``k_h`` the nominal hysteresis gain (µm/V) the loop was designed at.
+    assumed, resonant tone terms included, or None; ``k_h`` the nominal hysteresis gain (µm/V)
+    the loop was designed at. ``feedback`` is the discrete K as it runs and
+    ``inner_feedback`` the discrete tone terms R (µm/µm, into Γ̂⁻¹'s target) when the outer
+    variant rejects tones, else None.
     ``preview`` is the number of samples r is advanced by (F's group delay) when the
     reference is known in advance.
     """
@@ -70,6 +82,7 @@ class CompositeDesign:
     preview: int
     info: dict[str, Any] = field(default_factory=dict)
     feedforward_design: FeedforwardDesign | None = None
+    inner_feedback: Any | None = None
 
     @property
     def has_feedforward(self) -> bool:
@@ -121,10 +134,13 @@ class CompositeDesign:
 
     def discrete_loop_radius(self, gain: float) -> float:
         """Spectral radius of the sampled loop: ZOH of gain·G with the discrete feedback as run
-        (< 1: stable). In the inner variant the feedback's k_h is divided out again."""
+        (< 1: stable). In the inner variant the feedback's k_h is divided out again, as it is
+        from the inner feedback R's: the loop is G·(gain·K + (gain/k_h)·R)."""
         if self.feedback is None:
             raise ValueError(f"{self.name} has no feedback")
-        return _loop_radius(self.model, self.fs, self.feedback, self.k_h, self.variant, gain)
+        return _loop_radius(
+            self.model, self.fs, self.feedback, self.k_h, self.variant, gain, self.inner_feedback
+        )
 
     def summary(self) -> dict[str, Any]:
         """JSON-friendly description of the design (for the report)."""
@@ -134,6 +150,7 @@ class CompositeDesign:
             "fs_hz": self.fs,
             "feedforward": self.has_feedforward,
             "feedback": self.feedback_tf is not None,
+            "inner_feedback": self.inner_feedback is not None,
             "prefilter_hz": self.prefilter_hz,
             "reference_hz": self.reference_hz,
             "k_h_um_per_V": self.k_h,
@@ -204,7 +221,9 @@ def design_composite(
     reject_tones_hz: output tones (Hz) to reject, e.g. the floor vibration that
         ``pms.identify`` found (``[f for f, _, _ in ident.disturbance.tones]``): a resonant
         term per tone in parallel with K (:mod:`pms.design.tones`), convergence bandwidth
-        ``tone_bandwidth_hz`` (default f/6, ≤ 25 Hz). Needs a feedback.
+        ``tone_bandwidth_hz`` (default f/6, ≤ 25 Hz). Needs a feedback. In the inner variant
+        they are part of K; in the outer they run as the inner feedback R into Γ̂⁻¹'s target
+        while K stays in volts (module doc).
 
     Every feedback, H∞ or PID, is discretised the same way: prewarped Tustin
     (``pms.synthesis.to_discrete``) at the reference frequency, or at the loop crossover.
@@ -271,19 +290,28 @@ def design_composite(
         K = pid.tf()
 
     fb_filter = None
+    r_filter = None
     rejection: ToneRejection | None = None
     if K is not None:
         prewarp = reference_hz if reference_hz is not None else _crossover_hz(model, K, k_h)
         sector = _sector(fb_design, k_h)
+        # outer variant with a feed-forward: the tones run into Γ̂⁻¹'s target (R), K in volts
+        split = variant == "outer" and feedforward
         if tones:
             # resonant terms at the tones; in auto mode their bandwidth is halved until the
             # sampled loop holds over the sector too
-            last: dict[str, Any] = {}  # the filter of the K checked last: the one accepted
+            K_plain = _discrete_feedback(K, k_h, variant, fs, prewarp, "sos") if split else None
+            last: dict[str, Any] = {}  # the filters of the K checked last: the ones accepted
 
-            def sampled_loop_holds(K_aug: Any) -> bool:
+            def filters(K_aug: Any, R: Any) -> tuple[Any, Any]:
+                if split:
+                    return K_plain, _discrete_feedback(R, k_h, "inner", fs, prewarp, "ss")
+                return _discrete_feedback(K_aug, k_h, variant, fs, prewarp, "ss"), None
+
+            def sampled_loop_holds(K_aug: Any, R: Any) -> bool:
                 last["K"] = K_aug
-                last["f"] = _discrete_feedback(K_aug, k_h, variant, fs, prewarp, "ss")
-                radii = _sector_radii(model, fs, last["f"], k_h, variant, sector)
+                last["f"] = k_f, r_f = filters(K_aug, R)
+                radii = _sector_radii(model, fs, k_f, k_h, variant, sector, r_f)
                 return bool(np.max(radii) < 1.0)
 
             rejection = tone_rejection(
@@ -297,10 +325,8 @@ def design_composite(
                 accept=sampled_loop_holds,
             )
             K = rejection.K
-            fb_filter = (
-                last["f"]
-                if last.get("K") is K
-                else _discrete_feedback(K, k_h, variant, fs, prewarp, "ss")
+            fb_filter, r_filter = (
+                last["f"] if last.get("K") is K else filters(rejection.K, rejection.R)
             )
         else:
             fb_filter = _discrete_feedback(K, k_h, variant, fs, prewarp, "sos")
@@ -330,6 +356,7 @@ def design_composite(
         u_max=float(model.u_max),
         inner=variant == "inner",
         anti_windup=anti_windup,
+        inner_feedback=r_filter,
     )
     if name is None:
         name = _default_name(feedforward, feedback, variant, reference_hz)
@@ -363,6 +390,7 @@ def design_composite(
         preview=n_preview,
         info=info,
         feedforward_design=ff,
+        inner_feedback=r_filter,
     )
     if fb_filter is not None:
         # What runs is the sampled loop: it must be stable at every hysteresis gain of the
@@ -370,7 +398,7 @@ def design_composite(
         # map, the ZOH and the resonant terms added after the synthesis).
         k_lo, k_hi = design.sector()
         gains = np.linspace(k_lo, k_hi, 7)
-        radii = _sector_radii(model, fs, fb_filter, k_h, variant, (k_lo, k_hi))
+        radii = _sector_radii(model, fs, fb_filter, k_h, variant, (k_lo, k_hi), r_filter)
         if np.max(radii) >= 1.0:
             bad = gains[radii >= 1.0] / k_h
             what = (
@@ -438,20 +466,31 @@ def _sector(fb_design: FeedbackDesign | None, k_h: float) -> tuple[float, float]
     return 0.7 * k_h, 1.3 * k_h
 
 
-def _sector_radii(model, fs, feedback, k_h, variant, sector, n: int = 7) -> np.ndarray:
+def _sector_radii(model, fs, feedback, k_h, variant, sector, inner_feedback=None, n: int = 7):
     """Spectral radius of the sampled loop at n gains across the sector."""
     return np.array(
-        [_loop_radius(model, fs, feedback, k_h, variant, g) for g in np.linspace(*sector, n)]
+        [
+            _loop_radius(model, fs, feedback, k_h, variant, g, inner_feedback)
+            for g in np.linspace(*sector, n)
+        ]
     )
 
 
-def _loop_radius(model, fs, feedback, k_h, variant, gain) -> float:
+def _loop_radius(model, fs, feedback, k_h, variant, gain, inner_feedback=None) -> float:
     """Spectral radius of the sampled loop: ZOH of gain·G with the discrete feedback as run
-    (< 1: stable). In the inner variant the feedback's k_h is divided out again."""
+    (< 1: stable). In the inner variant the feedback's k_h is divided out again; the inner
+    feedback R (µm, through Γ̂⁻¹ and Γ) meets gain/k_h in either variant."""
     Ap, Bp, Cp, _ = (np.asarray(m, dtype=float) for m in model.zoh_matrices(fs))
+    g_k = gain / k_h if variant == "inner" else gain
     Ak, Bk, Ck, Dk = filter_statespace(feedback)
-    g = gain / k_h if variant == "inner" else gain
-    Bp = Bp.reshape(-1, 1) * g
+    Ck, Dk = g_k * Ck, g_k * Dk
+    if inner_feedback is not None:
+        # both filters see the same e: one block-diagonal filter whose outputs add (in volts)
+        Ar, Br, Cr, Dr = filter_statespace(inner_feedback)
+        g_r = gain / k_h
+        Ak, Bk = scipy.linalg.block_diag(Ak, Ar), np.vstack([Bk, Br])
+        Ck, Dk = np.hstack([Ck, g_r * Cr]), Dk + g_r * Dr
+    Bp = Bp.reshape(-1, 1)
     Cp = Cp.reshape(1, -1)
     n, m = Ap.shape[0], Ak.shape[0]
     # u = Ck xk + Dk e, e = −Cp xp (y is read before u: no algebraic loop)

@@ -42,11 +42,13 @@ RESONATOR_ZETA = 1e-3
 
 @dataclass(frozen=True)
 class ToneRejection:
-    """The feedback with its resonant terms: ``K`` (continuous, V/µm) and per tone its
-    frequency (Hz), convergence bandwidth β/2π (Hz) and |S| at the tone before and after;
-    ``S_peak`` the peak of |S| before and after."""
+    """The feedback with its resonant terms: ``K`` (continuous, V/µm: the given K in
+    parallel with ``R``, the resonant terms alone) and per tone its frequency (Hz),
+    convergence bandwidth β/2π (Hz) and |S| at the tone before and after; ``S_peak`` the peak
+    of |S| before and after."""
 
     K: control.StateSpace
+    R: control.StateSpace
     tones_hz: tuple[float, ...]
     bandwidth_hz: tuple[float, ...]
     S_before: tuple[float, ...]
@@ -73,7 +75,7 @@ def tone_rejection(
     delay_s: float = 0.0,
     bandwidth_hz: float | Sequence[float] | None = None,
     max_peak_growth: float = 1.25,
-    accept: Callable[[control.StateSpace], bool] | None = None,
+    accept: Callable[[control.StateSpace, control.StateSpace], bool] | None = None,
 ) -> ToneRejection:
     """K with one resonant term per tone (see the module doc).
 
@@ -84,8 +86,9 @@ def tone_rejection(
         than ``max_peak_growth`` (the resonances cost phase margin next to them: on a loop
         whose |S| peaks at 2.3, 20 Hz at 120 Hz raised it to 3.7 and the sampled loop went
         unstable at 1.4 k_h) and ``accept`` (if given) takes the augmented K.
-    accept: a further test of the augmented K (``design_composite``: the sampled loop stable
-        over the hysteresis sector); only in the default-bandwidth mode.
+    accept: a further test ``accept(K_aug, R)`` of the augmented K and of its resonant terms
+        R alone (``design_composite``: the sampled loop stable over the hysteresis sector,
+        with R where it runs); only in the default-bandwidth mode.
     fs / prewarp_hz: the sampled controller's rate and Tustin prewarp (to predistort).
     """
     if not (np.isfinite(max_peak_growth) and max_peak_growth > 0):
@@ -118,12 +121,12 @@ def tone_rejection(
     peak0 = float(np.max(_sensitivity(loop_plant, K0, grid, delay_s)))
     scales = [1.0] if bandwidth_hz is not None else [2.0**-i for i in range(8)]
     for scale in scales:
-        K_aug = _with_resonators(
+        K_aug, R = _with_resonators(
             loop_plant, K0, tones, [scale * b for b in widths], fs, prewarp_hz, delay_s
         )
         peak = float(np.max(_sensitivity(loop_plant, K_aug, grid, delay_s)))
         if peak <= max_peak_growth * peak0 and (
-            bandwidth_hz is not None or accept is None or accept(K_aug)
+            bandwidth_hz is not None or accept is None or accept(K_aug, R)
         ):
             break
     else:
@@ -138,6 +141,7 @@ def tone_rejection(
     after = [float(_sensitivity(loop_plant, K_aug, [f], delay_s)[0]) for f in tones]
     return ToneRejection(
         K=K_aug,
+        R=R,
         tones_hz=tuple(tones),
         bandwidth_hz=tuple(widths),
         S_before=tuple(before),
@@ -146,9 +150,13 @@ def tone_rejection(
     )
 
 
-def _with_resonators(G_h, K, tones, widths, fs, prewarp_hz, delay_s) -> control.StateSpace:
-    """K plus one resonant term per tone, each designed on the loop the previous ones left."""
+def _with_resonators(
+    G_h, K, tones, widths, fs, prewarp_hz, delay_s
+) -> tuple[control.StateSpace, control.StateSpace]:
+    """(K plus one resonant term per tone, each designed on the loop the previous ones left;
+    the resonant terms alone)."""
     w_p = 2 * np.pi * prewarp_hz
+    R_all = None
     c = w_p / np.tan(w_p / (2 * fs))  # Tustin with prewarp: s = c (z − 1)/(z + 1)
     for f, b in zip(tones, widths, strict=True):
         Ph = _process_sensitivity(G_h, K, f, delay_s)
@@ -162,7 +170,8 @@ def _with_resonators(G_h, K, tones, widths, fs, prewarp_hz, delay_s) -> control.
             [[0.0]],
         )
         K = control.parallel(K, R)
-    return K
+        R_all = R if R_all is None else control.parallel(R_all, R)
+    return K, R_all
 
 
 def _plant(G_h, f, delay_s: float) -> np.ndarray:
