@@ -172,10 +172,10 @@ def reproduce(
         trials, :func:`pms.paper.learning.learning_rows`) on each scenario's reference-aware
         inner composite (``composite_inner_ref``) and on a 100 Hz raster, validated in a
         fresh trial.
-    reject_tones: the inner composites (feedback inside Γ̂⁻¹) also reject the output tones
-        the identification found (floor vibration: a resonant term per tone in parallel with
-        K, ``design_composite(reject_tones_hz=)``; why not the outer loop: ``_make_controller``);
-        a loop that cannot take them (``DesignInfeasible``) runs without, and the run says so.
+    reject_tones: the composites also reject the output tones the identification found
+        (floor vibration: a resonant term per tone, ``design_composite(reject_tones_hz=)``; in
+        the paper's outer loop they run into Γ̂⁻¹'s target beside K in volts; why not the
+        feedback-only rows: ``_make_controller``); a loop that cannot take them (``DesignInfeasible``) runs without, and the run says so.
     model_error: design every H∞ feedback against the identification's own error bound W_m
         as a multiplicative uncertainty block besides the hysteresis sector, with the settings
         that prove µ < 1 with it (``synthesis.robust_design_options``); the designs table says
@@ -279,7 +279,7 @@ def reproduce(
             try:
                 ctrl = _make_controller(name, model, fs, sc, common, hinf, pid, tones)
             except DesignInfeasible as exc:
-                if not tones or not name.startswith("composite_inner"):
+                if not tones or not name.startswith("composite"):
                     raise
                 say(f"  note: {name} without tone rejection ({exc})")
                 ctrl = _make_controller(name, model, fs, sc, common, hinf, pid, ())
@@ -384,16 +384,18 @@ def _make_controller(
     pid: Any,
     tones: tuple[float, ...] = (),
 ) -> CompositeDesign:
-    """The controller ``name`` of the comparison, from the shared designs; the inner
-    composites reject ``tones`` (Hz).
+    """The controller ``name`` of the comparison, from the shared designs; the composites
+    reject ``tones`` (Hz).
 
-    Only the inner ones: a resonant term's cancelling voltage must reach y through Γ. Inside
-    Γ̂⁻¹ it is linearised; added after it (the paper's outer loop, and the feedback-only rows)
-    it meets Γ's local slope, which the scan itself modulates (low after each reversal), so
-    the tone comes back as sidebands at f ± 2 f_scan. Measured (mixsyn designs, µm): the
-    inner square 0.059 → 0.017 (held-out seed 101), 0.090 → 0.033 (two_modes_disturbed); the
-    outer square 0.155 → 0.310 (seed 101), feedback alone 4.38 → 5.45 (two_modes_disturbed)."""
-    if name.startswith("composite_inner"):
+    Only the composites: a resonant term's cancelling signal must reach y through Γ̂⁻¹, which
+    undoes Γ's local slope. Added as a voltage after Γ̂⁻¹ it meets that slope, which the scan
+    itself modulates (low after each reversal), so the tone comes back as sidebands at
+    f ± 2 f_scan: the feedback-only rows (no Γ̂⁻¹) run without (measured, mixsyn: feedback
+    alone 4.38 → 5.45 µm on two_modes_disturbed's square with them), and the paper's outer
+    composites run them as their inner feedback path R (``design_composite``), K in volts.
+    Measured when the outer composites had them in K (volts): square 0.155 → 0.310 µm on
+    held-out seed 101."""
+    if name.startswith("composite"):
         common = {**common, "reject_tones_hz": tones or None}
     if name == "feedforward":
         ctrl = design_composite(model, fs, feedback=None, **common)
