@@ -8,7 +8,8 @@ identifies it from its own recording and runs the two scenarios with every contr
 (:func:`pms.paper.reproduce.reproduce`, one H∞ solve per weight set by default, as the family
 members of ``pms reproduce`` use). Printed per member and scenario: the scored error (µm, true
 y) of feed-forward alone, the paper's composite, the reference-aware composite, the
-reference-aware inner composite (with the identified tones rejected), and issue 11's
+reference-aware inner composite (every composite with the identified tones rejected; in the
+outer loop through its inner feedback path into Γ̂⁻¹), and issue 11's
 targets (sine600: composite_ref ≤ 0.05 µm RMS(r − y); square20: composite ≤ 0.10 µm
 RMS(F r − y); the composite below feed-forward alone and feedback alone). With
 ``--learning`` the learning rows too (validated RMS on the true y).
@@ -49,7 +50,7 @@ def main() -> None:
             t = targets(rows, sc)
             n_all += 1
             n_met += bool(t.get("target_met"))
-            # the inner variant with the identified tones rejected (README: output disturbances)
+            # the inner variant (README: output disturbances)
             inner = rows["composite_inner_ref"]["rms_um"]
             inner_met = bool(t.get("inner_ref_target_met"))
             inner_beats = bool(t.get("inner_ref_beats_single"))

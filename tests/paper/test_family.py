@@ -14,7 +14,7 @@ measured values with a margin of about 50 % (2× where the value is below 0.01 �
 noise's RMS), so that a 2× regression fails. What misses is in the family report, not asserted
 here: on the paper bench the feed-forward alone is at 0.003 µm on the sine and 0.008 on the
 square, and the composites, which feed the LVDT noise back, do not beat it there;
-two_modes_disturbed's output disturbance in the outer loop.
+two_modes_disturbed's sine (the output step) in the outer loop.
 """
 
 from __future__ import annotations
@@ -84,16 +84,32 @@ def disturbed():
     return fam.reports["two_modes_disturbed"]
 
 
-def test_identified_tones_are_rejected_by_the_inner_composites(disturbed):
-    """two_modes_disturbed (0.2 µm at 120 Hz, 0.05 µm at 73 Hz, a 0.5 µm step): the inner
-    composites get a resonant term at each identified tone. Square RMS(F r − y), µm: 0.090
-    (inner) / 0.101 (inner_ref) without them, 0.021 / 0.017 with (0.033 / 0.033 with the
-    identification before its high-frequency record); bound 0.035, 1.7× the larger. The paper's
-    outer loop stays at 0.19 (it gets none: see the README's disturbance section)."""
+def test_identified_tones_are_rejected_by_every_composite(disturbed):
+    """two_modes_disturbed (0.2 µm at 120 Hz, 0.05 µm at 73 Hz, a 0.5 µm step): every
+    composite gets a resonant term at each identified tone; in the paper's outer loop they run
+    as the inner feedback path R (into Γ̂⁻¹'s target) beside K in volts. Square RMS(F r − y),
+    µm (r4-track, noise seed 0): outer composite 0.188 → 0.034, composite_ref 0.237 → 0.039
+    (tones in no outer path → through R); inner 0.021 / inner_ref 0.017. Bounds: 1.5× the
+    measured value; the issue's target is 0.10."""
     rep = disturbed
-    for name in ("composite_inner", "composite_inner_ref"):
+    for name in ("composite", "composite_ref", "composite_inner", "composite_inner_ref"):
         info = rep.designs[f"square20/{name}"]
         assert sorted(round(f) for f in info["tones_rejected_hz"]) == [73, 120]
-        assert max(info["S_at_tones_after"]) < 0.05
-        assert _rms(rep, "square20", name) <= 0.035
-    assert "tones_rejected_hz" not in rep.designs["square20/composite"]
+        assert max(info["S_at_tones_after"]) < 0.1
+        # the outer loop runs them as its inner feedback path, the inner variant in its K
+        assert info["inner_feedback"] == (not name.startswith("composite_inner"))
+    assert _rms(rep, "square20", "composite") <= 0.05  # measured 0.034
+    assert _rms(rep, "square20", "composite_ref") <= 0.06  # measured 0.039
+    assert _rms(rep, "square20", "composite_inner") <= 0.035  # measured 0.021
+    assert _rms(rep, "square20", "composite_inner_ref") <= 0.035  # measured 0.017
+    for scenario, name in (("square20", "composite"), ("sine600", "composite_ref")):
+        c = _rms(rep, scenario, name)
+        assert c < _rms(rep, scenario, "feedforward")
+        assert c < _rms(rep, scenario, "feedback")
+    # the sine misses the 0.05 target (the 0.5 µm step: the loop removes it with an
+    # equivalent time constant of ≈ 2.8 ms, 0.85 ms would be needed); measured 0.123, held
+    # here so that it does not regress (bound 1.3×)
+    assert _rms(rep, "sine600", "composite_ref") <= 0.16
+    for r in rep.rows:
+        assert not r["fault"]
+        assert rep.bench["u_min_V"] <= r["u_min_V"] <= r["u_max_V"] <= rep.bench["u_max_V"]

@@ -194,8 +194,8 @@ def format_family_table(fam: Any) -> str:
     lines.append(
         "comp* = the paper's architecture (outer loop, paper weights). target: sine600 "
         "composite_ref ≤ 0.05 µm RMS(r − y); square20 composite ≤ 0.10 µm RMS(F r − y). "
-        "inner_ref: the same bound for composite_inner_ref (feedback inside Γ̂⁻¹, the "
-        "identified output tones rejected)."
+        "inner_ref: the same bound for composite_inner_ref (feedback inside Γ̂⁻¹). Every "
+        "composite rejects the identified output tones (outer loop: through Γ̂⁻¹, beside K)."
     )
     for name, why in fam.excluded.items():
         lines.append(f"not run: {name} — {why}")
