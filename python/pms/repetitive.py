@@ -35,6 +35,17 @@ refreshes every entry once per period (``pms_core::repetitive``):
   ``rc.weight``, ``rc.best_rms``).
   Where the loop is not what the model says (a saturation limit cycle of the design, a model
   error beyond W_m) the learning then stops at the best table instead of diverging.
+  Neither switch steps the command: the ramp back starts from the correction being played and
+  the learning's weight fades in over the period after a hold. (Before, both jumped by one
+  period's increment γ·Q·e: on two_modes_disturbed, whose output step trips the guard once the
+  tone-rejecting loop has learned down to a few nm, a 0.09 µm step in the command was ±250 V
+  through Ĝ⁻¹F, u saturated, and table and resonant tone terms diverged together, 0.03 → 2.3
+  µm; which is why loops with ``reject_tones_hz`` were refused until then.)
+- **Loops with resonant tone terms** (``design_composite(reject_tones_hz=...)``) are supported:
+  their K (resonators included) is in T̂, so the filters are computed on the loop that runs.
+  What the table cannot learn is what does not repeat in N samples: the tones the resonators
+  have not converged on yet (bandwidths of 3-9 Hz: 20-50 ms time constants) and an output
+  step's transient; the feedback rejects those.
 
 N must be a whole number of samples: at 20 kHz a 600 Hz sine has 33⅓ samples per period, so the
 table covers three periods (N = 100) and Q blocks the 200 / 400 Hz bins in between.
@@ -129,19 +140,6 @@ def design_repetitive(
         np.isfinite(max_command_gain) and max_command_gain > 0
     ):
         raise InvalidArgument(f"max_command_gain must be > 0 or None, got {max_command_gain}")
-    tones = (getattr(design, "info", None) or {}).get("tones_rejected_hz")
-    if tones:
-        # Measured on two_modes_disturbed (inner loop, 73/120 Hz terms, 600 Hz table): the
-        # repetitive loop diverged after the output step (0.03 → 2.7 µm, guard tripped 3 times)
-        # while the same design without the table settled to 0.016 µm. The resonances' slow
-        # envelope (1/β ≈ 30–50 ms) is not settled within one table period, which the
-        # per-period update assumes. Refused until that interaction is designed for.
-        raise InvalidArgument(
-            f"design {getattr(design, 'name', '')!r} rejects output tones at "
-            + ", ".join(f"{f:g}" for f in tones)
-            + " Hz with resonant terms: repetitive control on such a loop is not supported "
-            "(design the composite without reject_tones_hz for it)"
-        )
     lf = learning_filter(
         design,
         2 * N,

@@ -9,7 +9,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pms import RepetitiveController
-from pms.errors import InvalidArgument
 from pms.paper.scenarios import default_bench, sine_with_lead_in
 
 FS = 20000.0
@@ -151,10 +150,32 @@ def test_repetitive_loop_learns_sine600(design600):
 RC_TOL = 0.012
 
 
-def test_a_loop_with_resonant_tone_terms_is_refused():
-    """Repetitive control on a loop whose K carries resonant tone terms diverged after an
-    output step (two_modes_disturbed, 0.03 → 2.7 µm): design_repetitive refuses that design."""
-    model = pms.PMSModel.paper()
-    with_tones = pms.design_composite(model, FS, reference_hz=600.0, reject_tones_hz=[120.0])
-    with pytest.raises(InvalidArgument, match=r"output tones at 120 Hz"):
-        pms.design_repetitive(with_tones, 100, harmonic_hz=600.0)
+@pytest.mark.slow  # 22 s: the design with two resonant terms
+def test_learns_on_a_loop_with_resonant_tone_terms_through_an_output_step():
+    """two_modes_disturbed (its true stage, the inner loop with the 120 / 73 Hz resonant terms):
+    the output step at 60 ms trips the guard. Before, the guard's ramp back and the learning's
+    restart stepped the command by one period's increment (0.09 µm: ±250 V through Ĝ⁻¹F), u
+    saturated and table and resonators diverged together: periods 31-40 at 2.87 µm, u at both
+    limits, |Δc| up to 0.93 µm per sample. Measured now: 0.021 µm, u in [16.0, 73.7] V, |Δc| ≤
+    0.018 µm (what is left is the resonators' unconverged tones and the step's transient)."""
+    bench = pms.benches.named()["two_modes_disturbed"]
+    model = bench.stage
+    design = pms.design_composite(
+        model, FS, reference_hz=600.0, variant="inner", reject_tones_hz=[120.0, 73.0]
+    )
+    assert design.info["tones_rejected_hz"]
+    rc = pms.design_repetitive(
+        design, 100, harmonic_hz=600.0, model=model, model_error_hz=5000.0, rho_max=0.9
+    )
+    n_lead, periods = 400, 40
+    n = n_lead + round(periods * FS / 600) + 256
+    r = sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0)
+    res = pms.simulate_repetitive(bench, design, rc, r, seed=5, learn_from=n_lead)
+    per = res.rms_per_period(1 / 600.0, n=n - 256)
+    k0 = int(np.ceil(n_lead / (FS / 600)))
+    per = per[k0 : k0 + periods]
+    assert rc.trips >= 1  # the step tripped the guard (measured 1)
+    assert np.mean(per[30:40]) < 0.03
+    u = res.u[n_lead : n - 256]
+    assert 10.0 < u.min() and u.max() < 90.0
+    assert np.max(np.abs(np.diff(res.c[n_lead : n - 256]))) < 0.03

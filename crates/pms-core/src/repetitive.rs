@@ -35,9 +35,14 @@
 //! period ran is kept when its score is the best so far (a copy of N values, taken just before
 //! the table's first entry is refreshed for the next period). A period scoring more than
 //! `guard`² × the best (its RMS more than `guard` × the best RMS) halves the relaxation weight a
-//! and puts the best table back: over the next period the commands go from the table as it
-//! was to the best one by a raised-cosine ramp (a step in the command would kick the loop),
-//! the period after runs the best table as it is, and learning resumes from its errors. That
+//! and puts the best table back: over the next period the commands go from the correction
+//! being played to the best table by a raised-cosine ramp (a step in the command would kick
+//! the loop), the period after runs the best table as it is, and learning resumes from its
+//! errors, its weight faded in over one period (0 → a, raised cosine; also in the first
+//! period learned). Neither switch steps the command: the entries refreshed just before a trip
+//! carry the increment γ·Q·e of the errors that tripped it, and the first entry refreshed after
+//! a hold would carry one too; through Ĝ⁻¹F such a step is volts (two_modes_disturbed's
+//! output step: 0.09 µm → ±250 V, the loop saturated and diverged, 0.03 → 2.3 µm). That
 //! period's score becomes the best table's: a best measured during a decaying start-up
 //! transient is stale, and what the table gives now is what later periods are compared with. Storage: the
 //! `memory` (2N: the candidate and the best table), borrowed or owned like the others. The
@@ -122,6 +127,11 @@ pub struct Repetitive<Q, T, S, B> {
     rescore: u8,
     /// The command index where the ramp back to the best table starts (the last trip).
     back_from: usize,
+    /// The correction returned by the last step (what the loop is playing).
+    last_c: f64,
+    /// At the last trip: the played correction minus the table entry the ramp starts from
+    /// (faded out with the ramp, so the command does not jump).
+    back_offset: f64,
 }
 
 /// The owned (Vec-backed) form.
@@ -214,6 +224,8 @@ where
             trips: 0,
             rescore: 0,
             back_from: 0,
+            last_c: 0.0,
+            back_offset: 0.0,
         };
         rc.reset();
         Ok(rc)
@@ -262,6 +274,8 @@ where
         self.trips = 0;
         self.rescore = 0;
         self.back_from = 0;
+        self.last_c = 0.0;
+        self.back_offset = 0.0;
     }
 
     /// Set s of every ring slot to the table: slot i % len holds s[i] for the len indices
@@ -361,6 +375,10 @@ where
                         self.back_from = j;
                         self.trips += 1;
                         self.rescore = 2;
+                        // the ramp starts from the correction being played: the table entry
+                        // at j still holds c[j − N] while c[j − 1] was refreshed from the
+                        // errors that tripped the guard (a jump of γ·Q·e, volts through Ĝ⁻¹F)
+                        self.back_offset = self.last_c - self.table.as_ref()[j % n];
                         // s over the period just run: its table (its errors are not learned)
                         self.fill_ring(k + 1 - lead.min(k + 1));
                     }
@@ -381,8 +399,9 @@ where
                     0.0
                 };
                 let b = self.memory.as_ref()[n + j % n];
+                let d = self.back_offset;
                 let slot = &mut self.table.as_mut()[j % n];
-                *slot = b + w * (*slot - b);
+                *slot = (b + w * (*slot + d - b)).clamp(-c_max, c_max);
                 *slot
             } else {
                 self.table.as_ref()[j % n]
@@ -396,10 +415,18 @@ where
             for (m, qm) in q.iter().enumerate().skip(1) {
                 acc += qm * (at(base as isize - m as isize) + at(base as isize + m as isize));
             }
-            let a = self.scale;
+            // learning fades in over the period after a hold (the first period, the one after a
+            // trip): the first refreshed entry would otherwise differ from the held one before
+            // it by one period's increment γ·Q·e, a step in the command
+            let x = (j - self.hold) as f64 / n as f64;
+            let a = if x < 1.0 {
+                self.scale * (0.5 - 0.5 * libm::cos(core::f64::consts::PI * x))
+            } else {
+                self.scale
+            };
             let slot = &mut self.table.as_mut()[j % n];
             let c = if a < 1.0 {
-                ((1.0 - a) * *slot + a * acc).clamp(-c_max, c_max)
+                (*slot + a * (acc - *slot)).clamp(-c_max, c_max)
             } else {
                 acc.clamp(-c_max, c_max)
             };
@@ -407,6 +434,7 @@ where
             c
         };
         self.k = k + 1;
+        self.last_c = c;
         c
     }
 }
@@ -662,6 +690,46 @@ mod tests {
         for (t, want) in rc.table().iter().zip(t0) {
             assert!((t - want).abs() < 1e-12);
         }
+    }
+
+    /// The guard's switches do not step the command: at a trip the ramp starts from the
+    /// correction being played (the table entry there is one period older than the entries just
+    /// refreshed from the errors that tripped it), and the learning fades in after a hold, so
+    /// the first refreshed entry is the held one. Before, both jumped by one period's increment
+    /// γ·Q·e (the output step of two_modes_disturbed: 0.09 µm, hundreds of volts through Ĝ⁻¹F).
+    #[test]
+    fn guard_switches_do_not_step_the_command() {
+        let n = 10;
+        let mut c0 = cfg(n, 1.0, 0, 3);
+        c0.guard = 1.5;
+        let mut rc = RepetitiveOwned::owned(c0, &[1.0], None).unwrap();
+        let mut prev = rc.initial(3);
+        let (mut at_trip, mut at_resume) = (None, None);
+        for k in 0..(8 * n) {
+            // small errors, one large period of commands (3: the trip), then small again
+            let e = if (3 * n..4 * n).contains(&k) {
+                5.0
+            } else {
+                0.01
+            };
+            let trips = rc.trips();
+            let c = rc.step(e);
+            let j = k + 1 + 3;
+            if rc.trips() > trips {
+                at_trip = Some((prev, c));
+            }
+            if rc.trips() == 1 && j == rc.hold {
+                // the first entry refreshed after the hold: the held (best) table's entry
+                at_resume = Some((rc.memory[n + j % n], c));
+            }
+            prev = c;
+        }
+        assert_eq!(rc.trips(), 1);
+        let (before, after) = at_trip.unwrap();
+        assert!(before > 4.0, "{before}"); // the refreshed entries had learned e = 5
+        assert_eq!(after, before);
+        let (held, first) = at_resume.unwrap();
+        assert!((first - held).abs() < 1e-12, "{first} vs {held}");
     }
 
     #[test]
