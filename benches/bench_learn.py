@@ -19,8 +19,12 @@ then a fresh validation trial with new noise scored on the TRUE y; monotone = af
 trial no trial more than 10 % above the best so far; u range over the validation run. Trials
 last at least 0.5 s (``learning_rows``' ``min_duration_s``: the sine's and the raster's
 references continued). Repetitive control (sine600, N = 100 samples = three 600 Hz periods,
-``design_repetitive``'s defaults: guard 3, command-gain cap 30): RMS of r − y (true) per 600 Hz
-period over 40 periods after the 20 ms lead-in, in the Rust loop; ``trips`` = guard trips. The
+``design_repetitive``'s defaults: guard 3, command-gain cap 30), on the same tone-rejecting
+design the ILC learns on: RMS of r − y (true) per 600 Hz period over 40 periods after the 20 ms
+lead-in, in the Rust loop; ``trips`` = guard trips. Also the mean over 31-40 without the periods
+an output step touches (its own and the 5 after) and with the table held at 0 (what the
+feedback alone leaves there: the tones its resonant terms have not converged on yet, the step's
+transient). The
 RC step's latency: ``cargo run -p pms-core --release --example repetitive_latency``.
 """
 
@@ -28,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import pickle
-import time
 from pathlib import Path
 
 import numpy as np
@@ -95,28 +98,43 @@ def identified(name: str, bench, cache: Path | None):
     return out
 
 
+LATE_ON = 5000  # 0.25 s: the loop settled (the ILC scores the second half of 0.5 s trials)
+STEP_PERIODS = 6  # the period an output step falls in and the 5 after it (10 ms)
+
+
+def step_periods(bench, n_lead: int, periods: int) -> set[int]:
+    """The 600 Hz periods (0-based, after the lead-in) an output step of the bench touches:
+    the one it falls in and the STEP_PERIODS - 1 after it."""
+    dist = getattr(bench, "disturbance", None)
+    if dist is None or float(dist.step_um) == 0.0:
+        return set()
+    k = int(np.floor((float(dist.step_time_s) * FS - n_lead) / (FS / 600.0)))
+    return {p for p in range(k, k + STEP_PERIODS) if 0 <= p < periods}
+
+
 def run_rc(design, bench, model, w_m, seed, periods=40, **kw):
-    if design.info.get("tones_rejected_hz"):
-        # design_repetitive refuses a loop with resonant tone terms: the same design without them
-        design = design_composite(
-            design.model,
-            FS,
-            variant=design.variant,
-            reference_hz=design.reference_hz,
-            feedback_design=design.feedback_design,
-            prefilter_hz=design.prefilter_hz,
-            feedforward_design=design.feedforward_design,
-        )
+    """RC on ``design`` as it is (resonant tone terms included): RMS per 600 Hz period of the
+    learning run (switched on after the 20 ms lead-in), of the same loop with the table held at
+    zero (the feedback alone) and of the learning switched on at LATE_ON, the loop settled (the
+    output step long past: not the issue's measure, the table's own level)."""
     n_lead = 400  # the 20 ms lead-in
-    n = n_lead + round(periods * FS / 600.0) + TAIL
-    r = np.clip(sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0), *design.travel)
     rc = design_repetitive(
         design, 100, harmonic_hz=600.0, model=model, model_error=w_m, rho_max=0.9, **kw
     )
-    res = simulate_repetitive(bench, design, rc, r, seed=seed, learn_from=n_lead)
-    per = res.rms_per_period(1 / 600.0, n=n - TAIL)
-    k0 = int(np.ceil(n_lead / (FS / 600)))
-    return per[k0 : k0 + periods], rc, float(res.u.min()), float(res.u.max())
+    off = pms.RepetitiveController(
+        rc.period, np.zeros_like(rc.taps), lead=rc.lead, ahead=rc.ahead, c_max=rc.c_max
+    )
+    late = rc.copy()  # switched on once the loop has settled (below)
+    out = []
+    for ctl, lead_in in ((rc, n_lead), (off, n_lead), (late, LATE_ON)):
+        m = lead_in + int(np.ceil(periods * FS / 600.0)) + TAIL
+        r = np.clip(sine_with_lead_in(np.arange(m) / FS, 600.0, 10.0, 40.0), *design.travel)
+        res = simulate_repetitive(bench, design, ctl, r, seed=seed, learn_from=lead_in)
+        k0 = int(np.ceil(lead_in / (FS / 600)))
+        per = res.rms_per_period(1 / 600.0, n=m - TAIL)[k0 : k0 + periods]
+        out.append((per, float(res.u.min()), float(res.u.max())))
+    (per, ulo, uhi), (per_off, _, _), (per_late, _, _) = out
+    return per, per_off, per_late, step_periods(bench, n_lead, periods), rc, ulo, uhi
 
 
 def spread(row) -> str:
@@ -165,28 +183,39 @@ def main() -> None:
                 + " ".join(f"{x:.3f}" for x in r["rms_um"])
             )
         if not a.no_rc:
-            t0 = time.perf_counter()
             try:
-                rc_rows.append((name, *run_rc(designs["sine600"], bench, model, w_m, 2000 + i), t0))
+                rc_rows.append((name, *run_rc(designs["sine600"], bench, model, w_m, 2000 + i)))
             except pms.InvalidArgument as exc:
-                rc_rows.append((name, None, exc, 0, 0, t0))
+                rc_rows.append((name, None, exc))
     if rc_rows:
         print(
             "\n## repetitive control, sine600 (N = 100 = 3 periods), RMS of r − y (true) per period"
+            "\n   (mean 31-40: the issue's measure; 'w/o step': the same without the periods an"
+            f" output step touches, its own and the {STEP_PERIODS - 1} after; 'table off': the same"
+            " loop, table held at 0; 'on at 0.25s': the learning switched on once the loop has"
+            " settled, the output step long past, periods 31-40 after that)"
         )
         print(
             f"{'bench':<20} {'lead':>4} {'p1':>7} {'p10':>7} {'p20':>7} {'p40':>7} "
-            f"{'mean 31-40':>10} {'trips':>5}  u range"
+            f"{'mean 31-40':>10} {'w/o step':>8} {'table off':>9} {'on at 0.25s':>11} {'step in':>8} "
+            f"{'trips':>5}"
+            "  u range"
         )
-        for name, per, rc, ulo, uhi, _ in rc_rows:
-            if per is None:
-                print(f"{name:<20} not designed: {rc}")
+        for name, *row in rc_rows:
+            if row[0] is None:
+                print(f"{name:<20} not designed: {row[1]}")
                 continue
+            per, per_off, per_late, touched, rc, ulo, uhi = row
             pick = [per[j] for j in (0, 9, 19, len(per) - 1)]
+            keep = [j for j in range(30, 40) if j not in touched]
+            free = f"{np.mean(per[keep]):8.4f}" if keep else f"{'-':>8}"
+            at = f"{min(touched) + 1}-{max(touched) + 1}" if touched else "-"
             print(
                 f"{name:<20} {rc.lead:4d} "
                 + " ".join(f"{x:7.4f}" for x in pick)
-                + f" {np.mean(per[30:40]):10.4f} {rc.trips:5d}  [{ulo:5.1f},{uhi:5.1f}]"
+                + f" {np.mean(per[30:40]):10.4f} {free} {np.mean(per_off[30:40]):9.4f}"
+                + f" {np.mean(per_late[30:40]):11.4f} {at:>8}"
+                + f" {rc.trips:5d}  [{ulo:5.1f},{uhi:5.1f}]"
             )
 
 

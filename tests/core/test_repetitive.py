@@ -128,12 +128,13 @@ def test_repetitive_loop_learns_sine600(design600):
     rho = pms.repetitive.rc_check(design600, rc, model=bench, model_error_hz=5000.0)
     assert rho <= 0.9 + 1e-9
     n_lead, periods = 400, 40
-    n = n_lead + round(periods * FS / 600) + 256
+    n = n_lead + int(np.ceil(periods * FS / 600)) + 256
     r = sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0)
     res = pms.simulate_repetitive(bench, design600, rc, r, seed=5, learn_from=n_lead)
     per = res.rms_per_period(1 / 600.0, n=n - 256)
     k0 = int(np.ceil(n_lead / (FS / 600)))
     per = per[k0 : k0 + periods]
+    assert per.size == periods
     assert per[0] > 0.15  # unlearned first period (the start-up): measured 0.25 µm
     assert np.mean(per[-10:]) < RC_TOL
     assert design600.u_min <= res.u.min() and res.u.max() <= design600.u_max
@@ -168,12 +169,13 @@ def test_learns_on_a_loop_with_resonant_tone_terms_through_an_output_step():
         design, 100, harmonic_hz=600.0, model=model, model_error_hz=5000.0, rho_max=0.9
     )
     n_lead, periods = 400, 40
-    n = n_lead + round(periods * FS / 600) + 256
+    n = n_lead + int(np.ceil(periods * FS / 600)) + 256
     r = sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0)
     res = pms.simulate_repetitive(bench, design, rc, r, seed=5, learn_from=n_lead)
     per = res.rms_per_period(1 / 600.0, n=n - 256)
     k0 = int(np.ceil(n_lead / (FS / 600)))
     per = per[k0 : k0 + periods]
+    assert per.size == periods
     assert rc.trips >= 1  # the step tripped the guard (measured 1)
     assert np.mean(per[30:40]) < 0.03
     u = res.u[n_lead : n - 256]
