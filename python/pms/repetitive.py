@@ -127,7 +127,7 @@ def design_repetitive(
     output step of the bench grows the error without the learning being at fault: 1.3 tripped
     on the paper bench's transient and slowed it from 0.0056 to 0.0090 µm, 2 tripped on
     two_modes_disturbed's step and the ramp back kicked its loop into saturation, 0.17 → 4.1
-    µm) and ``max_command_gain`` (None: off) as in the module doc. Raises InvalidArgument when
+    µm, measured while the ramp back still stepped the command) and ``max_command_gain`` (None: off) as in the module doc. Raises InvalidArgument when
     no lead gives ρ < 1."""
     N = int(period)
     if N != period or N < 4:

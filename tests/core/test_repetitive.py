@@ -156,8 +156,8 @@ def test_learns_on_a_loop_with_resonant_tone_terms_through_an_output_step():
     """two_modes_disturbed (its true stage, the inner loop with the 120 / 73 Hz resonant terms):
     the output step at 60 ms trips the guard. Before, the guard's ramp back and the learning's
     restart stepped the command by one period's increment (0.09 µm: ±250 V through Ĝ⁻¹F), u
-    saturated and table and resonators diverged together: periods 31-40 at 2.87 µm, u at both
-    limits, |Δc| up to 0.93 µm per sample. Measured now: 0.021 µm, u in [16.0, 73.7] V, |Δc| ≤
+    saturated and table and resonators diverged together: periods 31-40 at 2.84 µm, u at both
+    limits, |Δc| up to 0.93 µm per sample. Measured now: 0.0199 µm, u in [16.0, 73.7] V, |Δc| ≤
     0.018 µm (what is left is the resonators' unconverged tones and the step's transient)."""
     bench = pms.benches.named()["two_modes_disturbed"]
     model = bench.stage
