@@ -45,7 +45,10 @@ refreshes every entry once per period (``pms_core::repetitive``):
   their K (resonators included) is in T̂, so the filters are computed on the loop that runs.
   What the table cannot learn is what does not repeat in N samples: the tones the resonators
   have not converged on yet (bandwidths of 3-9 Hz: 20-50 ms time constants) and an output
-  step's transient; the feedback rejects those.
+  step's transient; the feedback rejects those. Off the grid Q's FIR is not 0: the DC bin's
+  lobe passes 0.5-0.9 at 50-120 Hz, so a tone residue there is learned and played back a table
+  period later (held-out seed 100, periods 31-40 after the 20 ms lead-in: 0.0212 µm with the
+  table, 0.0153 with it held at 0; switched on at 0.25 s, the loop settled: 0.0053).
 
 N must be a whole number of samples: at 20 kHz a 600 Hz sine has 33⅓ samples per period, so the
 table covers three periods (N = 100) and Q blocks the 200 / 400 Hz bins in between.
