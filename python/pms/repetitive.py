@@ -35,6 +35,20 @@ refreshes every entry once per period (``pms_core::repetitive``):
   ``rc.weight``, ``rc.best_rms``).
   Where the loop is not what the model says (a saturation limit cycle of the design, a model
   error beyond W_m) the learning then stops at the best table instead of diverging.
+  Neither switch steps the command: the ramp back starts from the correction being played and
+  the learning's weight fades in over the period after a hold. (Before, both jumped by one
+  period's increment γ·Q·e: on two_modes_disturbed, whose output step trips the guard once the
+  tone-rejecting loop has learned down to a few nm, a 0.09 µm step in the command was ±250 V
+  through Ĝ⁻¹F, u saturated, and table and resonant tone terms diverged together, 0.03 → 2.3
+  µm; which is why loops with ``reject_tones_hz`` were refused until then.)
+- **Loops with resonant tone terms** (``design_composite(reject_tones_hz=...)``) are supported:
+  their K (resonators included) is in T̂, so the filters are computed on the loop that runs.
+  What the table cannot learn is what does not repeat in N samples: the tones the resonators
+  have not converged on yet (bandwidths of 3-9 Hz: 20-50 ms time constants) and an output
+  step's transient; the feedback rejects those. Off the grid Q's FIR is not 0: the DC bin's
+  lobe passes 0.5-0.9 at 50-120 Hz, so a tone residue there is learned and played back a table
+  period later (held-out seed 100, periods 31-40 after the 20 ms lead-in: 0.0212 µm with the
+  table, 0.0153 with it held at 0; switched on at 0.25 s, the loop settled: 0.0053).
 
 N must be a whole number of samples: at 20 kHz a 600 Hz sine has 33⅓ samples per period, so the
 table covers three periods (N = 100) and Q blocks the 200 / 400 Hz bins in between.
@@ -116,7 +130,7 @@ def design_repetitive(
     output step of the bench grows the error without the learning being at fault: 1.3 tripped
     on the paper bench's transient and slowed it from 0.0056 to 0.0090 µm, 2 tripped on
     two_modes_disturbed's step and the ramp back kicked its loop into saturation, 0.17 → 4.1
-    µm) and ``max_command_gain`` (None: off) as in the module doc. Raises InvalidArgument when
+    µm, measured while the ramp back still stepped the command) and ``max_command_gain`` (None: off) as in the module doc. Raises InvalidArgument when
     no lead gives ρ < 1."""
     N = int(period)
     if N != period or N < 4:
@@ -129,19 +143,6 @@ def design_repetitive(
         np.isfinite(max_command_gain) and max_command_gain > 0
     ):
         raise InvalidArgument(f"max_command_gain must be > 0 or None, got {max_command_gain}")
-    tones = (getattr(design, "info", None) or {}).get("tones_rejected_hz")
-    if tones:
-        # Measured on two_modes_disturbed (inner loop, 73/120 Hz terms, 600 Hz table): the
-        # repetitive loop diverged after the output step (0.03 → 2.7 µm, guard tripped 3 times)
-        # while the same design without the table settled to 0.016 µm. The resonances' slow
-        # envelope (1/β ≈ 30–50 ms) is not settled within one table period, which the
-        # per-period update assumes. Refused until that interaction is designed for.
-        raise InvalidArgument(
-            f"design {getattr(design, 'name', '')!r} rejects output tones at "
-            + ", ".join(f"{f:g}" for f in tones)
-            + " Hz with resonant terms: repetitive control on such a loop is not supported "
-            "(design the composite without reject_tones_hz for it)"
-        )
     lf = learning_filter(
         design,
         2 * N,
