@@ -295,9 +295,11 @@ def test_closed_loop_runs_on_benches(design600, members, which):
     assert np.all(np.isfinite(res.y)) and np.all(np.isfinite(res.u))
     assert b.u_min <= res.u.min() and res.u.max() <= b.u_max
     # y is the true displacement: the plant's response to the applied u, plus the disturbance
+    # (without preview, so that no lead-in moves the plant before k = 0)
     d = b.disturbance_signal(r.size, FS)
-    y_plant = np.asarray(b.discrete_plant(FS).apply(res.u))
-    np.testing.assert_allclose(res.y, y_plant + d, rtol=0, atol=1e-12)
+    res0 = pms.simulate_closed_loop(b, dataclasses.replace(design600, preview=0), r, FS)
+    y_plant = np.asarray(b.discrete_plant(FS).apply(res0.u))
+    np.testing.assert_allclose(res0.y, y_plant + d, rtol=0, atol=1e-12)
     if which in ("paper_like", "delay_2_mode"):
         # these members track with a design for the paper model (a smoke test, not a target)
         assert res.rms < 1.0

@@ -405,7 +405,9 @@ def closed_loop(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Run plant and controller together over the reference `r` (µm), both continuing from their
     state (they are advanced in place). At each k the controller sees y[k] + noise[k] and
-    r[k + preview] (the last sample repeated at the end). Returns (y, u, r_f): the true output
+    r[k + preview] (the last sample repeated at the end), after a lead-in: r[0:preview] goes in
+    preview samples before k = 0 (the plant moving, y noiseless, not recorded), so the
+    controller's first input is r[0], not a step to r[preview]. Returns (y, u, r_f): the true output
     (µm, noise-free), the control (V) and the filtered reference F r (µm).
 
     The plant must be `strictly_proper` (y[k] is read before u[k]); the loop runs in Rust with

@@ -108,7 +108,9 @@ def simulate_closed_loop(
 ) -> ClosedLoopResult:
     """Run ``controller`` on ``bench`` (a ``PMSModel``, not the design model) for reference r.
 
-    The loop steps in Rust with the bench's own plant, starting from rest (controller reset).
+    The loop steps in Rust with the bench's own plant, starting from rest (controller reset)
+    with a lead-in: the controller reads r[k + preview], so r[0:preview] goes in ``preview``
+    samples before k = 0 (``pms._core.closed_loop``), as a loop that knows its reference starts.
     noise: add the bench's LVDT noise (white, ``bench.noise_rms`` µm RMS, from ``seed``) to
     the measurement the controller sees; y is the true displacement. A bench with an output
     disturbance (``bench.disturbance_signal(n, fs)``, e.g. a ``pms.benches.Bench``) has it in

@@ -87,11 +87,14 @@ def reference_loop(r, noise, preview, inner, anti_windup, kp, ki, gamma, model, 
     hinv = model.inverse()
     hr = (U_MIN, U_MAX) if inner else (-np.inf, np.inf)
     ys, us, rfs = np.zeros(n), np.zeros(n), np.zeros(n)
-    for i in range(n):
+    # the lead-in: r[0:preview] goes in before i = 0, with the noiseless y (not recorded)
+    steps = [(r[j], 0.0, False) for j in range(min(preview, n))]
+    steps += [(r[min(i + preview, n - 1)], noise[i], True) for i in range(n)]
+    i = 0
+    for rk, nk, recorded in steps:
         y = plant_lin.peek(0.0)
-        rk = r[min(i + preview, n - 1)]
         rf, v = f(rk), ginv(rk)
-        e = rf - (y + noise[i])
+        e = rf - (y + nk)
         fb = k.peek(e)
         raw = hinv.apply([v + fb])[0] if inner else hinv.apply([v])[0] + fb
         high, low = raw >= min(U_MAX, hr[1]), raw <= max(U_MIN, hr[0])
@@ -108,7 +111,9 @@ def reference_loop(r, noise, preview, inner, anti_windup, kp, ki, gamma, model, 
             k.advance(e)
         u = min(max(raw, U_MIN), U_MAX)
         plant_lin.advance(g.apply([u])[0])
-        ys[i], us[i], rfs[i] = y, u, rf
+        if recorded:
+            ys[i], us[i], rfs[i] = y, u, rf
+            i += 1
     return ys, us, rfs
 
 

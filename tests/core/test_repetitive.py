@@ -135,7 +135,9 @@ def test_repetitive_loop_learns_sine600(design600):
     k0 = int(np.ceil(n_lead / (FS / 600)))
     per = per[k0 : k0 + periods]
     assert per.size == periods
-    assert per[0] > 0.15  # unlearned first period (the start-up): measured 0.25 µm
+    # unlearned first period: measured 0.099 µm (0.25 before closed_loop's lead-in removed
+    # the start-up step of Ĝ⁻¹F); the last ten learned ones below RC_TOL
+    assert per[0] > 0.06
     assert np.mean(per[-10:]) < RC_TOL
     assert design600.u_min <= res.u.min() and res.u.max() <= design600.u_max
     assert np.all(np.isfinite(rc.table))

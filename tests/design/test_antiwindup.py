@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +13,9 @@ from pms.design.antiwindup import tracking_gain, with_tracking
 from pms.design.composite import design_composite
 from pms.design.feedforward import design_feedforward
 from pms.errors import DesignInfeasible, InvalidArgument
+from pms.hysteresis import travel
 from pms.paper.scenarios import SCENARIOS
-from pms.simulate import simulate_closed_loop
+from pms.simulate import bench_plant
 from scipy import signal
 
 FS = 20000.0
@@ -79,11 +79,27 @@ def test_tracking_needs_the_outer_variant(model, paper_feedback):
     assert with_tracking(c.feedback).tracking is not None
 
 
+def _loop_without_lead_in(stage, ctrl, r, n, seed=0):
+    """The closed loop stepped from Python, the controller reading r[k + preview] from k = 0
+    with no lead-in: its first input is a step from a zero history, which Ĝ⁻¹F turns into a
+    rail-to-rail transient (what a hand-written loop that forgets the preview's lead-in does,
+    or any start that saturates)."""
+    plant = bench_plant(stage, FS)
+    noise = np.random.default_rng(seed).normal(0.0, stage.noise_rms, r.size)
+    ctrl.reset()
+    y, u = np.empty(n), np.empty(n)
+    for k in range(n):
+        y[k] = plant.output
+        u[k] = ctrl.step(r[min(k + ctrl.preview, r.size - 1)], y[k] + noise[k])
+        plant.apply(np.array([u[k]]))
+    return y, u
+
+
 def test_reference_aware_k_does_not_lock_at_a_limit(paper_feedback):
     """The 8-state 600 Hz D-K design (identified W_m) of paper_like, in the paper's outer loop.
 
-    Its sine dips to the travel's lower edge each period, so u clips there. Conditional
-    integration froze the 600 Hz mode mid-swing and the loop locked at 120 V (40.5 µm RMS,
+    Started without a lead-in, u goes rail to rail in the first millisecond. Conditional
+    integration froze the K's 600 Hz mode mid-swing and the loop locked at 120 V (40.5 µm RMS,
     measured); tracked, it settles as without anti-windup (0.026 µm measured).
     """
     K = pms.load(Path(__file__).parent / "data" / "k_ref600_locks.json")
@@ -91,7 +107,7 @@ def test_reference_aware_k_does_not_lock_at_a_limit(paper_feedback):
     stage = benches.named()["paper_like"].stage
     sc = SCENARIOS["sine600"]
     n = round(sc.duration_s * FS)
-    r = sc.reference(FS, (n + 256) / FS)
+    r = np.clip(sc.reference(FS, (n + 256) / FS), *travel(stage.hysteresis))
     ffd = design_feedforward(
         stage, FS, prefilter_hz=sc.prefilter_hz, reference_hz=600.0, harmonics=sc.harmonics
     )
@@ -106,11 +122,9 @@ def test_reference_aware_k_does_not_lock_at_a_limit(paper_feedback):
             prefilter_hz=ffd.prefilter_hz,
             anti_windup=aw,
         )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # the sine touches the travel edge
-            res = simulate_closed_loop(stage, c, r, FS, noise=True, seed=0).head(n)
-        assert np.all((res.u >= stage.u_min) & (res.u <= stage.u_max))
-        rms[aw] = float(np.sqrt(np.mean((res.r - res.y)[n // 2 :] ** 2)))
+        y, u = _loop_without_lead_in(stage, c, r, n)
+        assert np.all((u >= stage.u_min) & (u <= stage.u_max))
+        rms[aw] = float(np.sqrt(np.mean((r[:n] - y)[n // 2 :] ** 2)))
     assert rms[True] > 10.0, rms  # the lock this guards against (40.5 µm)
     # tracked: within 10 % of no anti-windup at all, and at the level measured (0.026)
     assert rms["tracking"] < 0.035 and rms["tracking"] < 1.1 * rms[False], rms

@@ -84,7 +84,8 @@ def _lin(f):
 def _reference_loop(bench, ctrl, r, noise):
     """y, u, r_f of the loop, one sample at a time in Python (scipy/numpy + Preisach objects).
 
-    Per sample k: the controller takes r[k + preview] (held at the end); r_f = F r and
+    A lead-in first (r[0:preview] before k = 0, noiseless y, not recorded). Then per sample k:
+    the controller takes r[k + preview] (held at the end); r_f = F r and
     v = (Ĝ⁻¹F) r run in parallel on it; it sees y[k] + n[k], y[k] = C x[k] of the ZOH plant;
     u[k] = sat(Γ̂⁻¹(v + R e) + K e) (outer) or sat(Γ̂⁻¹(v + K e + R e)) (inner), R the inner
     feedback if any; K's (R's) state update is kept while u (or, for R and the inner K,
@@ -104,11 +105,14 @@ def _reference_loop(bench, ctrl, r, noise):
     hi_lo, hi_hi = ctrl.model.hysteresis.u_min, ctrl.model.hysteresis.u_max
     n = r.size
     y, u, rf = np.zeros(n), np.zeros(n), np.zeros(n)
-    for k in range(n):
-        y[k] = plant.peek(0.0)
-        rk = r[min(k + ctrl.preview, n - 1)]
-        rf[k] = F.step(rk)
-        e = rf[k] - (y[k] + noise[k])
+    # the lead-in: r[0:preview] goes in before k = 0 with the noiseless y (not recorded)
+    lead = min(ctrl.preview, n)
+    for i in range(lead + n):
+        k = i - lead
+        y_i = plant.peek(0.0)
+        rk = r[i] if k < 0 else r[min(k + ctrl.preview, n - 1)]
+        rf_i = F.step(rk)
+        e = rf_i - (y_i + (noise[k] if k >= 0 else 0.0))
         fb = K.peek(e) if K is not None else 0.0
         fr = R.peek(e) if R is not None else 0.0
         h_out = 0.0
@@ -127,8 +131,10 @@ def _reference_loop(bench, ctrl, r, noise):
                 _hold(K, e, fb, raw >= top, raw <= bottom)
         if R is not None:
             _hold(R, e, fr, raw >= top or h_out >= hi_hi, raw <= bottom or h_out <= hi_lo)
-        u[k] = min(max(raw, bench.u_min), bench.u_max)
-        plant.step(float(hyst.apply(np.array([u[k]]))[0]))
+        u_i = min(max(raw, bench.u_min), bench.u_max)
+        plant.step(float(hyst.apply(np.array([u_i]))[0]))
+        if k >= 0:
+            y[k], u[k], rf[k] = y_i, u_i, rf_i
     return y, u, rf
 
 

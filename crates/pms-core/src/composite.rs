@@ -330,6 +330,8 @@ pub struct LoopBuffers<'a> {
 /// Step plant and controller together over `r`: for each k, y_k = plant output (read before
 /// u_k), the controller sees y_k + noise[k] and r[k + preview] (the last sample repeated past
 /// the end; with a known reference this removes F's group delay), and u_k advances the plant.
+/// The loop starts `preview` samples before k = 0 (a lead-in with r[0..preview] and the
+/// noiseless y, not recorded), so the controller's first input is r[0], not r[preview].
 ///
 /// Fails (writing nothing) if the plant's linear part has direct feedthrough or `noise` / the
 /// output buffers are shorter than `r`.
@@ -355,6 +357,14 @@ where
     }
     if noise.len() < n || out.y.len() < n || out.u.len() < n || out.r_f.len() < n {
         return Err(ClosedLoopError::Length);
+    }
+    // Lead-in: the reference is known, so its first `preview` samples go in `preview` samples
+    // before k = 0 (the plant moving with them), as a loop with preview would start in practice.
+    // Else the controller's first input r[preview] is a step from a zero history, which Ĝ⁻¹F
+    // (an inverse of the plant's lag) turns into a rail-to-rail transient.
+    for &r_j in &r[..preview.min(n)] {
+        let y = plant.output_peek();
+        plant.advance(controller.step(r_j, y));
     }
     for k in 0..n {
         let y = plant.output_peek();

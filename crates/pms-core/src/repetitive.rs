@@ -526,6 +526,11 @@ where
     let (lo, hi) = limits;
     // The correction of the sample the controller reads next (index k + preview).
     let mut c_next = rc.initial(preview);
+    // lead-in as in composite::closed_loop: the command's first `preview` samples before k = 0
+    for (j, &r_j) in r.iter().enumerate().take(preview.min(n)) {
+        let y = plant.output_peek();
+        plant.advance(controller.step((r_j + rc.initial(j)).clamp(lo, hi), y));
+    }
     for k in 0..n {
         let y = plant.output_peek();
         let y_meas = y + noise[k];

@@ -183,6 +183,11 @@ fn closed_loop_matches_manual_loop_with_preview() {
             },
         )
         .unwrap();
+        for &rj in &r[..preview] {
+            // the lead-in: r's first samples go in before k = 0, with the noiseless y
+            let yj = p2.output_peek();
+            p2.advance(c2.step(rj, yj));
+        }
         for k in 0..400 {
             let yk = p2.output_peek();
             let uk = c2.step(r[(k + preview).min(399)], yk + noise[k]);

@@ -208,7 +208,9 @@ impl PyCompositeController {
 
 /// Run plant and controller together over the reference `r` (µm), both continuing from their
 /// state (they are advanced in place). At each k the controller sees y[k] + noise[k] and
-/// r[k + preview] (the last sample repeated at the end). Returns (y, u, r_f): the true output
+/// r[k + preview] (the last sample repeated at the end), after a lead-in: r[0:preview] goes in
+/// preview samples before k = 0 (the plant moving, y noiseless, not recorded), so the
+/// controller's first input is r[0], not a step to r[preview]. Returns (y, u, r_f): the true output
 /// (µm, noise-free), the control (V) and the filtered reference F r (µm).
 #[pyfunction]
 #[pyo3(signature = (plant, controller, r, noise=None, preview=0))]
