@@ -20,6 +20,16 @@ are the eigenvalues of diag(−p) − r·1ᵀ (the zeros of 1 + Σ r_i/(s + p_i)
 If the fitted fast dynamics are given, the residues are corrected for G_ev(−p_i) (the fast part
 scales each slow mode by its value at that mode) and the transient window to skip is derived
 from their slowest decay rate.
+
+The record is taken to start at rest at its first sample y[0] (as
+:func:`pms.identify.preisach.quasi_static_output` takes it): if the level before the step
+differs from y[0] (a simulated stage starts from a zero linear state, so its output jumps to
+Γ(u_min) at t = 0 and creeps from there), that jump h_0 is a step at t = 0 through the same
+creep. Its creep, Σ (r_i/p_i) h_0 e^{−p_i t}, has the up-step's own exponentials, so the
+up-step fit absorbs it into b_i = −(r_i/p_i)(A + h_0 e^{−p_i t_up}); the residues are read
+with it, not as −b_i p_i / A (that biased them by h_0/A — 1.4 % on held-out seed 113, where
+Γ(u_min) is 0.94 µm for a 66 µm step — and left a 0.023 % floor on the held-out down-step
+error that hid the difference between 2 and 3 pairs).
 """
 
 from __future__ import annotations
@@ -53,6 +63,26 @@ class CreepFit:
     validation_error: float
     t: np.ndarray
     y: np.ndarray
+    #: the record's first sample (the rest state it starts from) and the jump h_0 at t = 0
+    #: to the level before the step (0 for a record that starts at rest at that level)
+    y_start: float = 0.0
+    initial_step: float = 0.0
+    #: the part of ``validation_error`` white sensor noise of the given RMS makes by itself
+    #: (its bin means' RMS over the step height; nan when no noise level was given)
+    validation_noise: float = float("nan")
+    #: G_ev(−p_i) of the fast part the residues were corrected by (per pole, ascending)
+    fast_gains: tuple[float, ...] = ()
+
+    def fitted(self, t) -> np.ndarray:
+        """The fitted model of the record at times t (s) after the fitted step, past the fast
+        transients (the fast part's G_ev(−p_i) included)."""
+        t = np.asarray(t, dtype=float)
+        g = self.fast_gains or (1.0,) * len(self.poles)
+        return (
+            self.y_start
+            + self.initial_step * _slow_step_response(self.zeros, self.poles, g, t + self.t_step)
+            + self.amplitude * _slow_step_response(self.zeros, self.poles, g, t)
+        )
 
     @property
     def dc_gain(self) -> float:
@@ -81,6 +111,16 @@ def creep_step_response(zeros, poles, t) -> np.ndarray:
     tt = np.maximum(t, 0.0)[..., None]
     s = 1.0 + np.sum(r / p * (1.0 - np.exp(-p * tt)), axis=-1)
     return np.where(t >= 0, s, 0.0)
+
+
+def _slow_step_response(zeros, poles, gains, t) -> np.ndarray:
+    """The slow part of the unit step response of G_ev·G_c at t ≥ the fast transients:
+    1 + Σ (r_i/p_i)(1 − G_ev(−p_i) e^{−p_i t}), with ``gains`` = G_ev(−p_i)."""
+    t = np.asarray(t, dtype=float)
+    p = np.asarray(poles, float)
+    r = _residues(zeros, poles)
+    tt = np.maximum(t, 0.0)[..., None]
+    return 1.0 + np.sum(r / p * (1.0 - np.asarray(gains) * np.exp(-p * tt)), axis=-1)
 
 
 def step_edges(u: np.ndarray, fs: float) -> list[tuple[float, float]]:
@@ -128,19 +168,24 @@ def creep(
     dynamics: LinearFit | None = None,
     t_skip: float | None = None,
     bins: int = 240,
+    noise_rms: float | None = None,
 ) -> CreepFit:
     """Fit ``pairs`` creep zero/pole pairs to a step response (u, y at ``fs`` Hz).
 
     u must be piecewise constant (e.g. :func:`pms.identify.signals.creep_step`): the first
     edge is the fitted step, its record runs to the next edge; every later step is held out
     and predicted with only its height free (superposition). ``t_skip`` s after each edge are
-    not fitted (fast transients); default from ``dynamics`` or 50 ms.
+    not fitted (fast transients); default from ``dynamics`` or 50 ms. ``noise_rms`` (µm, white)
+    gives ``CreepFit.validation_noise``, the part of the held-out error that noise alone makes.
     """
     fs = _checks.positive("fs", fs)
     u, y = _checks.pair(u, y, min_len=int(2 * fs), what="creep")
     pairs = int(pairs)
     if pairs < 1:
         raise ValueError("creep: pairs must be at least 1")
+    sigma = (
+        None if noise_rms is None else _checks.finite_scalar("noise_rms", noise_rms, nonneg=True)
+    )
     edges = step_edges(u, fs)
     if not edges:
         raise IdentificationError("creep: the input has no step")
@@ -159,7 +204,12 @@ def creep(
     pre = t < t_up - 0.5 / fs
     if pre.sum() < 2:
         raise IdentificationError("creep: no samples before the step to measure the rest level")
-    y0 = float(np.mean(y[pre]))
+    # the level before the step, after the transients of a jump at t = 0 (see the module docs)
+    rest = pre & (t >= min(t_skip, 0.5 * t_up))
+    if rest.sum() < 2:
+        rest = pre
+    y0 = float(np.mean(y[rest]))
+    y_start = float(y[0])
     t_end = edges[1][0] if len(edges) > 1 else t[-1]
     if t_end - t_up < 20 * t_skip or t_end - t_up < 1.0:
         raise IdentificationError(
@@ -187,6 +237,7 @@ def creep(
     coef, r = inner(res.x)
     p = np.exp(res.x)
     c, b = coef[0], coef[1:]
+    g = np.ones(p.size)  # G_ev(−p_i): what the fast part scales each slow mode by
     if dynamics is not None:
         corr = ev_response(
             np.array(
@@ -203,11 +254,29 @@ def creep(
             None,
         ).real
         # G_ev(−p) of the fast part, ≈ 1 for the slow poles; a wild start model is ignored
-        b = b / np.where((corr > 0.5) & (corr < 2.0), corr, 1.0)
-    A = c + b.sum() - y0
+        g = np.where((corr > 0.5) & (corr < 2.0), corr, 1.0)
+        b = b / g
+    # the residues with the jump h_0 at t = 0 (module docs): b_i = −q_i (A + h_0 e^{−p_i t_up}),
+    # c − y_start = (h_0 + A)(1 + Σ q_i), q_i = r_i / p_i; the rest level gives h_0 (the mean
+    # of y_start + h_0 S(t) over the rest window), a fixed point on the fitted creep
+    e_up = np.exp(-p * t_up)
+    t_rest = t[rest]
+    h0, A = y0 - y_start, c + b.sum() - y0  # the jump at the step, without h_0's creep
     if not (np.isfinite(A) and A * sign > 0):
         raise IdentificationError("creep: the output does not follow the step; check u and y")
-    rr = -b * p / A
+    done = False
+    for _ in range(50):
+        q = -b / (A + h0 * e_up)
+        A_new = (c - y_start) / (1.0 + q.sum()) - h0
+        s_rest = 1.0 + np.sum(q * (1.0 - g * np.mean(np.exp(-np.outer(t_rest, p)), axis=0)))
+        h0_new = (y0 - y_start) / s_rest
+        done = abs(A_new - A) <= 1e-13 * abs(A_new) and abs(h0_new - h0) <= 1e-13 * abs(A_new)
+        A, h0 = A_new, h0_new
+        if done or not np.isfinite(A):
+            break
+    if not (done and np.isfinite(A) and A * sign > 0):
+        raise IdentificationError("creep: the output does not follow the step; check u and y")
+    rr = -b * p / (A + h0 * e_up)
     used = rr > 1e-12 * p  # a pole with no residue is no creep pair: drop it, zero = pole
     zeros = np.sort(-np.linalg.eigvals(np.diag(-p) - np.outer(rr, np.ones(p.size))).real)
     zeros = np.where(used[np.argsort(p)], zeros, np.sort(p))
@@ -215,12 +284,20 @@ def creep(
     poles = p[order]
     fit_error = float(np.sqrt(np.mean(r**2)) / abs(A))
 
-    # Held out: every later step, heights free, from y0 and the fitted step.
-    val = float("nan")
+    # Held out: every later step, heights free, from the rest state, its jump and the fitted step.
+    val = val_noise = float("nan")
     if len(edges) > 1:
         vsel = t >= edges[1][0] + t_skip
-        S = [creep_step_response(zeros, poles, t[vsel] - te) for te, _ in edges]
-        base = y0 + A * S[0]
+        # the slow part of the model's step response, the fast part's G_ev(−p_i) included
+        # (as in the fitted coefficients: without it the held-out check misses the fitted
+        # model by G_ev(−p_i) − 1 of each mode, 0.08 % of the step on narrow_density)
+        gs = g[order]
+
+        def slow(tt):
+            return _slow_step_response(zeros, poles, gs, tt)
+
+        S = [slow(t[vsel] - te) for te, _ in edges]
+        base = y_start + h0 * slow(t[vsel]) + A * S[0]
         M = np.column_stack(S[1:])
         yv = y[vsel] - base
         # Bin the held-out record like the fitted one (equal weight per decade after its edge).
@@ -235,7 +312,11 @@ def creep(
         )
         yvb = np.bincount(kb, weights=yv, minlength=bins)[ok] / cnt[ok]
         hv, *_ = np.linalg.lstsq(Mb, yvb, rcond=None)
-        val = float(np.sqrt(np.mean((Mb @ hv - yvb) ** 2)) / max(abs(hv).max(), 1e-300))
+        scale = max(abs(hv).max(), 1e-300)
+        val = float(np.sqrt(np.mean((Mb @ hv - yvb) ** 2)) / scale)
+        if sigma is not None:
+            # white noise averaged over each bin: RMS over the bins of σ/√count
+            val_noise = float(sigma * np.sqrt(np.mean(1.0 / cnt[ok])) / scale)
     return CreepFit(
         zeros=tuple(float(v) for v in zeros),
         poles=tuple(float(v) for v in poles),
@@ -244,6 +325,10 @@ def creep(
         t_step=float(t_up),
         fit_error=fit_error,
         validation_error=val,
+        validation_noise=val_noise,
         t=np.sqrt(t1 * t2),
         y=yb,
+        y_start=y_start,
+        initial_step=float(h0),
+        fast_gains=tuple(float(v) for v in g[order]),
     )

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from pms.identify.creep import creep_step_response
-
 
 def identification_figure(ident, path) -> None:
     """Write a PNG: frequency response (magnitude, phase), creep step, hysteresis loops."""
@@ -48,7 +46,7 @@ def identification_figure(ident, path) -> None:
     ax[1, 0].semilogx(cf.t, cf.y, ".", ms=3, label="measured (binned)")
     ax[1, 0].semilogx(
         cf.t,
-        cf.y0 + cf.amplitude * creep_step_response(cf.zeros, cf.poles, cf.t),
+        cf.fitted(cf.t),
         "-",
         lw=1.2,
         label="model",
