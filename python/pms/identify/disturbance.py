@@ -6,13 +6,16 @@ hysteresis offset; a tone that is not on a multisine line leaks into the neighbo
 and into the quasi-static rows), so they are measured where the stage itself is still and
 removed from the whole record:
 
-* the step: in the rest before the first creep step the output must be constant; a jump in
-  it larger than 6 noise standard errors is a step (time by the largest two-sample t
-  statistic);
 * tones: in the second half of the long creep hold the stage creeps by a smooth drift only;
   after a cubic detrend the largest spectral lines between 20 and 400 Hz whose power stands
   out of the median PSD by 30× are tones, their frequency refined to a fraction of a mHz by
-  least squares over the whole hold (so their phase stays coherent across the run).
+  least squares over the whole hold (so their phase stays coherent across the run);
+* the step: in the rest before the first creep step, with the tones taken out, the output
+  follows a smooth trend (the creep of the level it starts at); a jump in it larger than 6
+  standard errors of what is left (the noise, or more where the rest holds something else) is
+  a step (time by the least squares). The tones come first: left in, two tones of 0.15 and
+  0.10 µm made a false 0.19 µm step at the end of the rest on tuning seed 1 (its true step is
+  6 nm), moving Γ̂'s offset and the whole-signal NRMSE to 0.36 %.
 """
 
 from __future__ import annotations
@@ -35,7 +38,13 @@ class OutputDisturbance:
     tones: tuple[tuple[float, float, float], ...]
 
     def signal(self, n: int, fs: float) -> np.ndarray:
-        t = np.arange(n) / fs
+        """The disturbance at the n samples of a record at fs from t = 0."""
+        return self.signal_at(np.arange(n) / fs)
+
+    def signal_at(self, t) -> np.ndarray:
+        """The disturbance at times t (s from the record's start)."""
+        t = np.asarray(t, float)
+        n = t.size
         d = np.where(t >= self.step_time, self.step_um, 0.0) if self.step_um else np.zeros(n)
         for f, a, ph in self.tones:
             d = d + a * np.sin(2 * np.pi * f * t + ph)
@@ -96,8 +105,17 @@ def estimate(y: np.ndarray, fs: float, rest: slice, hold: slice, noise_rms: floa
     """Find the disturbance in a record: ``rest`` a stretch where the stage is at rest (the
     first samples), ``hold`` a long static hold (the creep's). Returns an OutputDisturbance."""
     y = np.asarray(y, float)
+    tones = []
+    yh = y[hold]
+    if yh.size > 4 * fs:
+        half = yh[yh.size // 2 :]
+        t0 = ((hold.start or 0) + yh.size // 2) / fs
+        tones = _tones(half, t0, fs)
     step, t_step = 0.0, 0.0
     yr = y[rest]
+    if tones:
+        t_rest = ((rest.start or 0) + np.arange(yr.size)) / fs
+        yr = yr - OutputDisturbance(0.0, 0.0, tuple(tones)).signal_at(t_rest)
     if yr.size >= 200:
         # Quadratic trend (the creep's response to the rest level) plus a step, scanned over
         # candidate instants (1 ms grid); a step is kept when it explains 6 standard errors.
@@ -111,14 +129,10 @@ def estimate(y: np.ndarray, fs: float, rest: slice, hold: slice, noise_rms: floa
             ss = float(np.sum((yr - M @ c) ** 2))
             if best is None or ss < best[0]:
                 best = (ss, k, c[3])
-        _, k, h = best
+        ss, k, h = best
+        # the scatter left about trend + step: the noise, or what else the rest holds
+        sigma = max(sigma, float(np.sqrt(ss / (yr.size - 5))))
         se = sigma * np.sqrt(1.0 / k + 1.0 / (yr.size - k)) * 2.0  # trend terms correlate
         if abs(h) > 6.0 * se:
             step, t_step = float(h), float((rest.start or 0) + k) / fs
-    tones = []
-    yh = y[hold]
-    if yh.size > 4 * fs:
-        half = yh[yh.size // 2 :]
-        t0 = ((hold.start or 0) + yh.size // 2) / fs
-        tones = _tones(half, t0, fs)
     return OutputDisturbance(step, t_step, tuple(tones))
