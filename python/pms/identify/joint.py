@@ -496,6 +496,7 @@ def uncertainty_weight(
     grid_top: float = 1.25,
     min_lines: int = 3,
     points: int = 30,
+    f_min: float | None = None,
 ) -> tuple[control.TransferFunction, np.ndarray, np.ndarray]:
     """A stable minimum-phase W_m(s) with |W_m(jω)| ≥ margin × the envelope of the relative
     error over log-frequency windows of ±(``window`` − 1) (widened to the nearest
@@ -506,6 +507,11 @@ def uncertainty_weight(
     it), so the envelope is |mean| + ``spread`` standard errors of the mean (lines weighted
     by 1/σ²). What Γ̂ and Ĝ get wrong together, leaving the data consistent, no envelope of
     the data can see.
+
+    Below the lowest line (1 Hz at the least) nothing here measures the error: from ``f_min``
+    up to there the envelope is held at its value at the lowest grid point, so that W_m does
+    not extrapolate downwards with the rational's low-frequency asymptote (the creep's own
+    held-out step checks that band, in time, far below the floor).
 
     W_m is a product of first-order lead/lag factors k Π (s/z_i + 1)/(s/p_i + 1) through the
     corners of a piecewise log-log upper envelope on a grid of one-third octaves; then scaled
@@ -529,6 +535,11 @@ def uncertainty_weight(
             e2 = np.maximum(np.abs(e[sel]) ** 2 - sig[sel] ** 2, 0.0)
             env[i] = np.sqrt(np.mean(e2))
     env = np.maximum(margin * env, floor)
+    if f_min is not None and f_min < grid[0]:
+        decades = np.log10(grid[0] / f_min)
+        low = np.geomspace(f_min, grid[0], max(2, int(np.ceil(4 * decades))) + 1)[:-1]
+        grid = np.r_[low, grid]
+        env = np.r_[np.full(low.size, env[0]), env]
     # smooth in log-log by a running maximum over ±1 grid point before the realizable fit
     env_s = np.maximum.reduce([np.r_[env[1:], env[-1]], env, np.r_[env[0], env[:-1]]])
     W = _fit_magnitude(grid, env_s)
