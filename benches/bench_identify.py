@@ -1,7 +1,7 @@
 """Identification on the bench family: named members and held-out seeds, two noise seeds each.
 
     PYTHONPATH=python python benches/bench_identify.py [--seeds 100 101 ...] [--names ...]
-        [--noise 1 2] [--quick]
+        [--noise-seeds 1 2] [--quick]
 
 ``--quick``: narrow_density and delay_2_mode with noise seed 1 only. BLAS runs on one thread
 (``OPENBLAS_NUM_THREADS=1`` unless set): the compute times are those of one core, not of a
@@ -17,10 +17,18 @@ LVDT noise included), identifies, and scores the model against the member's *tru
   8 V peak on a 2 Hz triangle of ±40 V) played on the true stage and on the model, noise- and
   disturbance-free, from rest: the error's part above 50 Hz over y's RMS there, and the whole
   signal's NRMSE over its span (steady periods);
-* W_m: "ok" if |W_m| ≥ the true relative error at every frequency to 2 kHz and ≤ 3× it
+* W_m: "ok" if |W_m| ≥ the true relative error at every frequency 1 Hz - 2 kHz and ≤ 3× it
   where that exceeds 1 %; else what fails (max under-bound ratio u, max looseness l, 0 where
   the error stays under 1 %); "W/e" the median of |W_m| over the true error, 10 Hz - 2 kHz;
-* compute time of the fit (s), and the row's wall time (the bench's simulation included).
+* the low band, 0.001-10 Hz (the creep's): "lo" the max of the true error over |W_m| below
+  the lowest held-out line W_m was built on (1 Hz: there W_m is held at its value at that
+  line, not measured) and from there to 10 Hz (measured),
+  with the true error's max in the band (%); not a target of issue 12, reported for the
+  robust synthesis, which reads W_m there;
+* compute time of the fit (s), and the row's wall time (the bench's simulation included);
+* "ok": every target of issue 12 met on the row (delay within ±0.25 sample; every true
+  mode found within 1 % and none spurious; G within 3 %; > 50 Hz within 2 %; NRMSE ≤ 0.2 %;
+  W_m ok; compute ≤ 300 s). The exit status is 1 if any row raised or missed a target.
 """
 
 from __future__ import annotations
@@ -77,15 +85,43 @@ def score(bench, ident) -> dict:
     # how far above the error W_m sits where the error is small too (10 Hz - 2 kHz)
     mid = f2 >= 10.0
     out["wm_median"] = float(np.median(wm[mid] / true_err[mid]))
+    # the low band: extrapolated below W_m's lowest line, measured from there to 10 Hz
+    f_lo = max(1.0, float(np.min(ident.error_lines[0])))
+    f3 = np.geomspace(1e-3, 10.0, 200)
+    e3 = np.abs(_resp(m, f3) / _resp(st, f3) - 1)
+    r3 = e3 / ident.W_m_at(f3)
+    ext = f3 < f_lo
+    out["low"] = (
+        float(np.max(r3[ext])) if ext.any() else 0.0,
+        float(np.max(r3[~ext])),
+        100 * float(np.max(e3)),
+        f_lo,
+    )
     out["time"] = ident.compute_time
+    out["ok"] = targets_met(out)
     return out
+
+
+def targets_met(r: dict) -> bool:
+    """Every target of issue 12 on one scored row (see the module docs)."""
+    nt, nf, errs = r["modes"]
+    modes = nf == nt and len(errs) == nt and all(abs(v) <= 1.0 for v in errs)
+    return bool(
+        abs(r["delay"]) <= 0.25
+        and modes
+        and r["G"] <= 3.0
+        and r["high"] <= 2.0
+        and r["nrmse"] <= 0.2
+        and r["wm"][0]
+        and r["time"] <= 300.0
+    )
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="*", default=[100, 101])
     ap.add_argument("--names", nargs="*", default=list(benches.NAMES))
-    ap.add_argument("--noise", type=int, nargs="*", default=[1, 2])
+    ap.add_argument("--noise-seeds", "--noise", dest="noise", type=int, nargs="*", default=[1, 2])
     ap.add_argument("--quick", action="store_true", help="two named members, noise seed 1")
     a = ap.parse_args(argv)
     if a.quick:
@@ -94,11 +130,13 @@ def main(argv=None) -> int:
     members += [(f"seed {s}", benches.draw(s)) for s in a.seeds]
     hdr = (
         f"{'member':22s} {'noise':>5s} {'delay':>7s} {'modes t/f: err %':>22s} {'G %':>6s} "
-        f"{'>50Hz %':>8s} {'NRMSE %':>8s} {'W_m':>22s} {'W/e':>5s} {'fit s':>7s} {'wall s':>6s}"
+        f"{'>50Hz %':>8s} {'NRMSE %':>8s} {'W_m':>22s} {'W/e':>5s} "
+        f"{'lo: ext/meas, err %':>21s} {'fit s':>7s} {'wall s':>6s} ok"
     )
     print(hdr)
     print("-" * len(hdr))
-    fails = 0
+    fails = missed = rows = 0
+    t_bench = time.perf_counter()
     for nm, b in members:
         for ns in a.noise:
             t0 = time.perf_counter()
@@ -114,17 +152,36 @@ def main(argv=None) -> int:
                 print(f"{nm:22s} {ns:5d} FAILED {type(exc).__name__}: {exc}")
                 continue
             r = score(b, ident)
+            rows += 1
+            missed += not r["ok"]
             nt, nf, me = r["modes"]
             ms = f"{nt}/{nf}: " + (",".join(f"{v:+.2f}" for v in me) if me else "-")
             ok, under, loose = r["wm"]
             ws = ("ok" if ok else "FAIL") + f" u{under:.2f} l{loose:.1f}"
             print(
                 f"{nm:22s} {ns:5d} {r['delay']:+7.3f} {ms:>22s} {r['G']:6.2f} "
-                f"{r['high']:8.2f} {r['nrmse']:8.3f} {ws:>22s} {r['wm_median']:5.1f} {r['time']:7.1f} "
-                f"{time.perf_counter() - t0:6.1f}",
+                f"{r['high']:8.2f} {r['nrmse']:8.3f} {ws:>22s} {r['wm_median']:5.1f} "
+                f"{r['low'][0]:6.2f}/{r['low'][1]:5.2f} {r['low'][2]:7.3f} "
+                f"{r['time']:7.1f} {time.perf_counter() - t0:6.1f} "
+                + ("ok" if r["ok"] else "MISS"),
                 flush=True,
             )
-    return 1 if fails else 0
+    print(
+        f"{rows - missed}/{rows + fails} rows meet every target, {fails} raised; "
+        f"bench time per fit {ident_plan_time(members):.0f} s; "
+        f"wall {time.perf_counter() - t_bench:.0f} s"
+    )
+    return 1 if fails or missed else 0
+
+
+def ident_plan_time(members) -> float:
+    """Bench time of the identification plan (s), the longest over the members' ranges."""
+    from pms.identify import identification_plan
+
+    return max(
+        (identification_plan(FS, u_min=b.u_min, u_max=b.u_max).duration for _, b in members),
+        default=0.0,
+    )
 
 
 if __name__ == "__main__":
