@@ -225,6 +225,37 @@ def test_creep_recovers_known_pairs_and_predicts_the_held_out_step():
     )
 
 
+def test_creep_reads_a_zero_state_start_into_the_residues():
+    """A record that starts from a zero linear state (as a simulated stage does: Γ(u_min) is
+    a jump at t = 0 that creeps through the whole record) is fitted as well as one that starts
+    at rest. Read as a constant rest level, its jump's creep biased the residues by ~h_0/A:
+    G_c 2.3 % off and the held-out step 0.70 % (37× its noise part) before; now G_c 0.009 %
+    and the held-out step 0.016 %, within its noise part 0.019 %."""
+    fs = 1000.0
+    e, y = _creep_record(fs, noise=0.0)
+    t = np.arange(e.u.size) / fs
+    sysc = scipy.signal.lti([-z for z in TRUE_CREEP[0]], [-p for p in TRUE_CREEP[1]], 1.0)
+    _, s0 = sysc.step(T=t)
+    rng = np.random.default_rng(4)
+    y = y - 1.5 + 9.0 * s0 + 0.01 * rng.standard_normal(t.size)  # a 9 µm jump at t = 0 ...
+    y[0] = 0.0  # ... from a zero state, which a strictly proper stage reads at its first sample
+    fit = creep(e.u, y, fs, pairs=3, noise_rms=0.01)
+    f = np.geomspace(1e-3, 10.0, 200)
+    s = 2j * np.pi * f
+    ref = np.prod([(s + z) / (s + p) for z, p in zip(*TRUE_CREEP)], axis=0)
+    got = np.prod([(s + z) / (s + p) for z, p in zip(fit.zeros, fit.poles)], axis=0)
+    assert np.max(np.abs(got / ref - 1)) < 1e-3
+    assert fit.initial_step == pytest.approx(9.0, rel=2e-3)
+    assert fit.amplitude == pytest.approx(38.0, rel=1e-3)
+    assert fit.validation_error < 1.5 * fit.validation_noise
+    assert fit.validation_noise == pytest.approx(1.9e-4, rel=0.05)  # 0.01 µm over the bins
+    # fitted() is the model the fit scored (its RMS residual over the binned step)
+    rms = np.sqrt(np.mean((fit.fitted(fit.t) - fit.y) ** 2)) / fit.amplitude
+    assert rms == pytest.approx(fit.fit_error, rel=0.02)
+    with pytest.raises(ValueError, match="noise_rms"):
+        creep(e.u, y, fs, pairs=3, noise_rms=-1.0)
+
+
 def test_creep_rejects_degenerate_records():
     fs = 1000.0
     e, y = _creep_record(fs)

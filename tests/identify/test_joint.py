@@ -97,6 +97,35 @@ def test_disturbance_step_and_tone_are_found():
     assert np.std(resid[int(FS) :]) < 0.0105
 
 
+def test_tones_in_the_rest_make_no_false_step():
+    """Tuning seed 1's disturbance: a 6 nm step at 26 ms under tones of 0.15 and 0.10 µm at
+    137 and 57 Hz. Searched with the tones left in (and the noise as its yardstick) the rest
+    gave a 0.19 µm step at 496 ms; with the tones taken out first, no step above 6 nm."""
+    rng = np.random.default_rng(1)
+    n = int(40 * FS)
+    t = np.arange(n) / FS
+    tones = 0.146 * np.sin(2 * np.pi * 137.0 * t + 0.4) + 0.099 * np.sin(2 * np.pi * 57.03 * t + 5)
+    y = 5.0 + np.where(t >= 0.026, 0.006, 0.0) + tones + 0.01 * rng.standard_normal(n)
+    got = disturbance.estimate(y, FS, slice(80, 9960), slice(int(2 * FS), n), 0.01)
+    assert abs(got.step_um - 0.006 * (got.step_um != 0)) < 0.002  # none, or the true one
+    assert sorted(round(f, 1) for f, _, _ in got.tones) == [57.0, 137.0]
+
+
+def test_w_m_is_held_flat_below_its_lowest_line():
+    """Below the lowest line W_m is not measured: from f_min it keeps the envelope's value at
+    that line (the rational's own extrapolation went 2.5× under the true creep error at 1 mHz
+    on held-out seed 101)."""
+    f = np.geomspace(1.0, 2500.0, 300)
+    e = 0.004 * (1 + (f / 300.0) ** 2) / (1 + (3.0 / f))  # falls towards the lowest line
+    W, grid, env = joint.uncertainty_weight(f, e, 0 * e, f_min=1e-3, min_lines=15)
+    low = grid < f.min()
+    assert grid[0] == pytest.approx(1e-3) and low.sum() >= 12
+    np.testing.assert_allclose(env[low], env[~low][0])
+    mag = np.abs(np.array([complex(W(2j * np.pi * v)) for v in grid]))
+    assert np.all(mag >= env * (1 - 1e-9))
+    assert np.all(np.real(W.poles()) < 0) and np.all(np.real(W.zeros()) < 0)
+
+
 _SWEEP = [("named", nm) for nm in benches.NAMES] + [("seed", 100), ("seed", 101)]
 
 
@@ -132,6 +161,27 @@ def test_family_member_never_fails_and_reports(kind, which, noise_seed):
     assert r["nrmse"] < 0.15
     ok, under, _ = r["wm"]
     assert ok and under < 0.95
+
+
+@pytest.mark.slow
+def test_held_out_seed_113_keeps_its_three_creep_pairs():
+    """Held-out seed 113 (noise seed 1): creep poles at 0.080, 0.32 and 15.8 rad/s. The rule
+    "within 1.05× of the best + 0.002 %" with the held-out check's floor of 0.023 % (the
+    zero-state start read as a rest level) kept 2 pairs: > 50 Hz 2.08 %, NRMSE 0.38 %, W_m
+    2.24× under the true error. Measured now: 3 pairs, > 50 Hz 0.75 %, NRMSE 0.034 %."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benches"))
+    import bench_identify
+
+    b = benches.draw(113)
+    ident = identify(lambda u: b.simulate(u, FS, seed=1), FS, u_min=b.u_min, u_max=b.u_max)
+    assert len(ident.model.creep_poles) == 3
+    assert ident.creep.validation_error < 2 * ident.creep.validation_noise
+    r = bench_identify.score(b, ident)
+    assert r["high"] < 1.0 and r["nrmse"] < 0.06
+    assert r["ok"], r
 
 
 def test_one_member_fast_delay_mode_and_error_account():
