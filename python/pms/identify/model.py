@@ -48,7 +48,9 @@ The fits, in order (``Identification.reasons`` says what was chosen and why):
   each; repeated while the held-out cost falls;
 * the whole model is validated on the held-out triangles and the held-out operating record
   (NRMSE and the error's part below/above 50 Hz), and W_m(s) is built from the held-out
-  relative error of the linear part (:func:`pms.identify.joint.uncertainty_weight`).
+  relative error of the linear part (:func:`pms.identify.joint.uncertainty_weight`) at the
+  lines from 1 Hz up, in windows of ±ζ of the identified mechanics; below the lowest line
+  nothing measures it, and it is held at its value there down to 1 mHz.
 
 The identified model has k_ev = 1 and Γ̂ carrying the static gain (the paper's convention).
 One run is played, not one per experiment, so that the creep — whose slowest time constant is
@@ -321,8 +323,9 @@ class Identification:
 
     ``W_m``: a stable minimum-phase ``control.TransferFunction`` bounding the relative error
     of the linear part |Ĝ/G − 1| (envelope × margin of the held-out residuals), with
-    ``W_m_grid``/``W_m_envelope`` the frequencies (Hz) and the envelope it was fitted to and
-    ``error_lines`` the held-out lines (f Hz, relative error, its noise part).
+    ``W_m_grid``/``W_m_envelope`` the frequencies (Hz, from 1 mHz) and the envelope it was
+    fitted to (below the lowest held-out line, ``error_lines[0].min()``, held, not measured)
+    and ``error_lines`` the held-out lines (f Hz, relative error, its noise part).
     ``operating`` the per-band errors on the held-out operating-kind record; ``reasons`` why
     each order (delay, modes, creep pairs, cells, smoothness) was chosen.
     """
