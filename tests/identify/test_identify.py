@@ -11,6 +11,7 @@ import pytest
 import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from pms.errors import IdentificationError
 from pms.identify import creep, linear, preisach, signals
 from pms.identify.creep import creep_step_response
 from pms.identify.linear import ev_response
@@ -254,6 +255,27 @@ def test_creep_reads_a_zero_state_start_into_the_residues():
     assert rms == pytest.approx(fit.fit_error, rel=0.02)
     with pytest.raises(ValueError, match="noise_rms"):
         creep(e.u, y, fs, pairs=3, noise_rms=-1.0)
+
+
+def test_creep_refuses_a_fit_whose_pole_ran_off(monkeypatch):
+    """Held-out seed 106 (noise seed 1), 5 pairs: a pole ran off to e^{>709} and the residues
+    came out NaN, which numpy's eigvals met as a LinAlgError out of identify (before and after
+    the zero-state change). Such a fit is an IdentificationError, which the pair search skips."""
+    import importlib
+
+    creep_mod = importlib.import_module("pms.identify.creep")  # the module, not the function
+    fs = 1000.0
+    e, y = _creep_record(fs)
+    real = creep_mod.scipy.optimize.least_squares
+
+    def runaway(fun, x0, **kw):
+        sol = real(fun, x0, **kw)
+        sol.x = np.r_[sol.x[:-1], 800.0]  # the fastest pole at e^800 = inf
+        return sol
+
+    monkeypatch.setattr(creep_mod.scipy.optimize, "least_squares", runaway)
+    with pytest.raises(IdentificationError, match="diverged"):
+        creep(e.u, y, fs, pairs=3)
 
 
 def test_creep_rejects_degenerate_records():

@@ -231,11 +231,19 @@ def creep(
         return sol.x, M @ sol.x - yb
 
     p0 = np.geomspace(2.0 / (t_end - t_up), 0.5 / t_skip, pairs)
-    res = scipy.optimize.least_squares(
-        lambda lp: inner(lp)[1], np.log(p0), method="trf", diff_step=1e-4
-    )
-    coef, r = inner(res.x)
-    p = np.exp(res.x)
+    # a pole the data cannot hold may run off to 0 or ∞ (then its mode is a constant or
+    # gone before the first bin): such a fit is refused below, not carried to the residues
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        res = scipy.optimize.least_squares(
+            lambda lp: inner(lp)[1], np.log(p0), method="trf", diff_step=1e-4
+        )
+        coef, r = inner(res.x)
+        p = np.exp(res.x)
+    if not (np.all(np.isfinite(p)) and np.all(p > 0) and np.all(np.isfinite(coef))):
+        raise IdentificationError(
+            f"creep: the fit of {pairs} pairs diverged (a pole ran off to "
+            f"{'infinity' if np.any(~np.isfinite(p)) else 'zero'}); try fewer pairs"
+        )
     c, b = coef[0], coef[1:]
     g = np.ones(p.size)  # G_ev(−p_i): what the fast part scales each slow mode by
     if dynamics is not None:
@@ -277,6 +285,8 @@ def creep(
     if not (done and np.isfinite(A) and A * sign > 0):
         raise IdentificationError("creep: the output does not follow the step; check u and y")
     rr = -b * p / (A + h0 * e_up)
+    if not np.all(np.isfinite(rr)):
+        raise IdentificationError(f"creep: the fit of {pairs} pairs has no finite residues")
     used = rr > 1e-12 * p  # a pole with no residue is no creep pair: drop it, zero = pole
     zeros = np.sort(-np.linalg.eigvals(np.diag(-p) - np.outer(rr, np.ones(p.size))).real)
     zeros = np.where(used[np.argsort(p)], zeros, np.sort(p))
