@@ -126,6 +126,25 @@ def test_w_m_is_held_flat_below_its_lowest_line():
     assert np.all(np.real(W.poles()) < 0) and np.all(np.real(W.zeros()) < 0)
 
 
+def test_sections_are_named_by_what_they_are():
+    """Held-out seed 118 came out of the fit with its sections permuted (a 1.84 kHz mode as
+    the amplifier, the amplifier as the mechanics, the mechanics as an extra mode): the same
+    G, the wrong names. Renamed: amplifier the most damped, mechanics the lowest of the rest."""
+    st = benches.draw(118).stage
+    p = _params(st)
+    (w1, z1), (w2, z2) = st.extra_modes
+    perm = dict(p, amp_wn=w1, amp_zeta=z1, mech_wn=p["amp_wn"], mech_zeta=p["amp_zeta"])
+    perm["modes"] = ((st.mech_wn, st.mech_zeta), (w2, z2))
+    q, renamed = joint.canonical_sections(perm)
+    assert renamed
+    for k in ("amp_wn", "amp_zeta", "mech_wn", "mech_zeta"):
+        assert q[k] == p[k]
+    assert q["modes"] == tuple(st.extra_modes)
+    f = np.geomspace(1.0, 6000.0, 200)
+    np.testing.assert_allclose(joint.fast_response(q, f, FS), joint.fast_response(perm, f, FS))
+    assert joint.canonical_sections(p) == (dict(p, modes=tuple(st.extra_modes)), False)
+
+
 _SWEEP = [("named", nm) for nm in benches.NAMES] + [("seed", 100), ("seed", 101)]
 
 
@@ -144,12 +163,13 @@ def test_family_member_never_fails_and_reports(kind, which, noise_seed):
     r = bench_identify.score(b, ident)
     assert ident.compute_time < 300.0 and ident.plan.duration <= 600.0
     assert ident.W_m is not None and "why:" in ident.summary()
-    # Measured on this sweep (benches/bench_identify.py, 2026-12-15, with the high-frequency
-    # records, the modes started on the response's peaks and W_m from noise-plus-scatter
-    # weighted windows of ±15 %): |delay error| ≤ 0.005 samples, every mode found and none
-    # spurious, within 0.12 % (target 1 %), G ≤ 0.39 % to 1 kHz, > 50 Hz ≤ 1.20 %, NRMSE
-    # ≤ 0.086 %, W_m above the true error everywhere to 2 kHz (the error at most 0.69 of it)
-    # and, the true error staying under 1 %, never 3× loose where it exceeds 1 %. Before: the 4.2 kHz
+    # Measured on this sweep (benches/bench_identify.py, 2026-12-15, with the zero-state creep
+    # start read, tones out of the rest before the step search, W_m windows ±ζ_m): |delay
+    # error| ≤ 0.006 samples, every mode found and none spurious, within 0.12 % (target 1 %),
+    # G ≤ 0.39 % to 1 kHz, > 50 Hz ≤ 1.20 %, NRMSE ≤ 0.040 % (≤ 0.086 % before the creep
+    # and disturbance changes), W_m above the true error everywhere to 2 kHz (the error at most
+    # 0.66 of it) and, the true error staying under 1 %, never 3× loose where it exceeds 1 %.
+    # Before the high-frequency records and the peak-started modes: the 4.2 kHz
     # mode of two_modes_disturbed was not found (G 2.2 %, W_m 10.7× loose), held-out seed 100
     # with noise seed 2 found no mode (G 49 %), W_m was 5-25× loose on 8 of 14 runs.
     assert abs(r["delay"]) < 0.05
@@ -158,7 +178,7 @@ def test_family_member_never_fails_and_reports(kind, which, noise_seed):
     assert all(abs(v) < 0.5 for v in mode_errors)
     assert r["G"] < 0.8
     assert r["high"] < 1.6
-    assert r["nrmse"] < 0.15
+    assert r["nrmse"] < 0.08
     ok, under, _ = r["wm"]
     assert ok and under < 0.95
 

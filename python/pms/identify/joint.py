@@ -82,6 +82,29 @@ def _fast_ss(p: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return A, B, C * p.get("gain", 1.0)
 
 
+def canonical_sections(p: dict) -> tuple[dict, bool]:
+    """The amplifier, the mechanics and the extra modes are all unit-DC second-order sections
+    in series, so any permutation of them is the same G (the fit may land on one: held-out
+    seed 118 came out with its 1.84 kHz mode as the "amplifier", the amplifier as the
+    "mechanics" and the mechanics as an "extra mode"). Named by what they are: the amplifier
+    is the most damped section, the mechanics the lowest in frequency of the rest, the extra
+    modes the others, ascending. Returns (parameters, whether anything was renamed)."""
+    secs = [(p["amp_wn"], p["amp_zeta"]), (p["mech_wn"], p["mech_zeta"])]
+    secs += [tuple(m) for m in p.get("modes", ())]
+    amp = max(range(len(secs)), key=lambda i: secs[i][1])
+    rest = sorted((secs[i] for i in range(len(secs)) if i != amp), key=lambda s: s[0])
+    q = dict(p)
+    q["amp_wn"], q["amp_zeta"] = secs[amp]
+    q["mech_wn"], q["mech_zeta"] = rest[0]
+    q["modes"] = tuple(rest[1:])
+    changed = (
+        amp != 0
+        or rest[0] != secs[1]
+        or tuple(q["modes"]) != tuple(tuple(m) for m in p.get("modes", ()))
+    )
+    return q, bool(changed)
+
+
 def fast_response(p: dict, f, fs: float | None) -> np.ndarray:
     """G_f at f Hz: ZOH-sampled at fs (or continuous with fs=None), delay included."""
     f = np.atleast_1d(np.asarray(f, float))

@@ -798,6 +798,16 @@ def fit_recording(
         p = ff.params
         history.append(ff.validation_cost)
         H_prev, best_prev = H, best
+    p, renamed = joint.canonical_sections(p)
+    if renamed:
+        ff = dataclasses.replace(ff, params=p)
+        hz = 1 / (2 * np.pi)
+        reasons.append(
+            "second-order sections renamed (the same G): amplifier the most damped "
+            f"({p['amp_wn'] * hz:.0f} Hz, zeta {p['amp_zeta']:.3f}), mechanics the lowest of "
+            f"the rest ({p['mech_wn'] * hz:.0f} Hz), extra modes "
+            + (", ".join(f"{w * hz:.0f} Hz" for w, _ in p["modes"]) or "none")
+        )
     reasons.append(
         f"smoothness {best_lam:g}: the least held-out error of {lam_grid} (triangles and the "
         "held-out operating record, deconvolved)"
