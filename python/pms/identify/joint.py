@@ -82,6 +82,29 @@ def _fast_ss(p: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return A, B, C * p.get("gain", 1.0)
 
 
+def canonical_sections(p: dict) -> tuple[dict, bool]:
+    """The amplifier, the mechanics and the extra modes are all unit-DC second-order sections
+    in series, so any permutation of them is the same G (the fit may land on one: held-out
+    seed 118 came out with its 1.84 kHz mode as the "amplifier", the amplifier as the
+    "mechanics" and the mechanics as an "extra mode"). Named by what they are: the amplifier
+    is the most damped section, the mechanics the lowest in frequency of the rest, the extra
+    modes the others, ascending. Returns (parameters, whether anything was renamed)."""
+    secs = [(p["amp_wn"], p["amp_zeta"]), (p["mech_wn"], p["mech_zeta"])]
+    secs += [tuple(m) for m in p.get("modes", ())]
+    amp = max(range(len(secs)), key=lambda i: secs[i][1])
+    rest = sorted((secs[i] for i in range(len(secs)) if i != amp), key=lambda s: s[0])
+    q = dict(p)
+    q["amp_wn"], q["amp_zeta"] = secs[amp]
+    q["mech_wn"], q["mech_zeta"] = rest[0]
+    q["modes"] = tuple(rest[1:])
+    changed = (
+        amp != 0
+        or rest[0] != secs[1]
+        or tuple(q["modes"]) != tuple(tuple(m) for m in p.get("modes", ()))
+    )
+    return q, bool(changed)
+
+
 def fast_response(p: dict, f, fs: float | None) -> np.ndarray:
     """G_f at f Hz: ZOH-sampled at fs (or continuous with fs=None), delay included."""
     f = np.atleast_1d(np.asarray(f, float))
@@ -496,6 +519,7 @@ def uncertainty_weight(
     grid_top: float = 1.25,
     min_lines: int = 3,
     points: int = 30,
+    f_min: float | None = None,
 ) -> tuple[control.TransferFunction, np.ndarray, np.ndarray]:
     """A stable minimum-phase W_m(s) with |W_m(jω)| ≥ margin × the envelope of the relative
     error over log-frequency windows of ±(``window`` − 1) (widened to the nearest
@@ -506,6 +530,11 @@ def uncertainty_weight(
     it), so the envelope is |mean| + ``spread`` standard errors of the mean (lines weighted
     by 1/σ²). What Γ̂ and Ĝ get wrong together, leaving the data consistent, no envelope of
     the data can see.
+
+    Below the lowest line (1 Hz at the least) nothing here measures the error: from ``f_min``
+    up to there the envelope is held at its value at the lowest grid point, so that W_m does
+    not extrapolate downwards with the rational's low-frequency asymptote (the creep's own
+    held-out step checks that band, in time, far below the floor).
 
     W_m is a product of first-order lead/lag factors k Π (s/z_i + 1)/(s/p_i + 1) through the
     corners of a piecewise log-log upper envelope on a grid of one-third octaves; then scaled
@@ -529,6 +558,11 @@ def uncertainty_weight(
             e2 = np.maximum(np.abs(e[sel]) ** 2 - sig[sel] ** 2, 0.0)
             env[i] = np.sqrt(np.mean(e2))
     env = np.maximum(margin * env, floor)
+    if f_min is not None and f_min < grid[0]:
+        decades = np.log10(grid[0] / f_min)
+        low = np.geomspace(f_min, grid[0], max(2, int(np.ceil(4 * decades))) + 1)[:-1]
+        grid = np.r_[low, grid]
+        env = np.r_[np.full(low.size, env[0]), env]
     # smooth in log-log by a running maximum over ±1 grid point before the realizable fit
     env_s = np.maximum.reduce([np.r_[env[1:], env[-1]], env, np.r_[env[0], env[:-1]]])
     W = _fit_magnitude(grid, env_s)
