@@ -92,11 +92,14 @@ def run(model, label: str, designs, order: int | None, W_m=None, settings="bench
         + ", ".join(f"{100 * v:.1f} % at {f:g} Hz" for f, v in zip(fq, _wm_at(W_m, fq)))
     )
     if base == "model":
-        wd = _wm_at(design_model_error(model, W_m), (0.001,) + fq)
-        print(
-            f"[{label}] W_m relative to design_G (creep, Padé added): "
-            + ", ".join(f"{100 * v:.1f} % at {f:g} Hz" for f, v in zip((0.001,) + fq, wd))
-        )
+        # the synthesis plant has the creep (creep_in_plant, the default with base "model"):
+        # only the Padé's error is added; the old conversion (creep counted as error) beside it
+        for creep, what in ((True, "creep in G_d, Padé added"), (False, "creep counted, old")):
+            wd = _wm_at(design_model_error(model, W_m, creep=creep), (0.001,) + fq)
+            print(
+                f"[{label}] W_m relative to design_G ({what}): "
+                + ", ".join(f"{100 * v:.1f} % at {f:g} Hz" for f, v in zip((0.001,) + fq, wd))
+            )
     for name in designs:
         t0 = time.perf_counter()
         opts = plain_options(name, order) if settings == "plain" else options(name, order)

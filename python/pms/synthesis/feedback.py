@@ -338,6 +338,7 @@ def design_feedback(
     dk_options: dict | None = None,
     structure_polish: bool = False,
     model_error_base: str = "design",
+    creep_in_plant: bool | None = None,
 ) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -396,9 +397,14 @@ def design_feedback(
     behaviour above). With ``model_error_base="design"`` (default) W_m is relative to the G
     designed on (below); with ``"model"`` it is relative to ``model.G()``·e^{−s·delay}, creep and
     exact delay included, as identification reports it (``Identification.W_m``), and is first
-    converted by :func:`~pms.synthesis.model_error.design_model_error` (the creep's and the
-    Padé's error added; ``model_error`` on the result is the converted W_m). The plant becomes y = G (1 + W_m Δ_m) Γ(u) with G = G_e·G_v·G_m·Padé(delay)
-    (:func:`~pms.synthesis.model_error.design_G`; the creep is left to W_m), ``P`` has the
+    converted by :func:`~pms.synthesis.model_error.design_model_error` (the Padé's error
+    added; ``model_error`` on the result is the converted W_m). ``creep_in_plant`` (default:
+    True with ``model_error_base="model"``, False with ``"design"``) puts the creep G_c into
+    the plant designed on and proven with, so that it is not counted as model error: on the
+    identified bench members it made W_m 8–17 % below 1 Hz where the identification's own is
+    0.5–2 % (and its true error ≤ 0.25 %), and delay_2_mode's paper-weights design went from
+    µ 1.27 (peak at 0.007 Hz) to 0.95. The plant becomes y = G (1 + W_m Δ_m) Γ(u) with
+    G = [G_c·]G_e·G_v·G_m·Padé(delay) (:func:`~pms.synthesis.model_error.design_G`), ``P`` has the
     structure diag(Δ_u 1×1, Δ_m 1×1, Δ_P 3×2) (``blocks``). With ``cover`` (default) the D-K,
     reduction and polish run on ``P_synthesis``, where Δ_u and Δ_m are covered by one 1×1 block
     of weight |W_c| ≥ w_u + (1 + w_u)|W_m| (D-K on the two scalar blocks of one SISO loop does
@@ -452,19 +458,29 @@ def design_feedback(
             raise ValueError(f"{nm} must be a positive finite number, got {v!r}")
     G_full = as_statespace(model.G(), "model.G()")
     if model_error is not None:
-        # the model error is relative to the G designed on: G_e G_v G_m (Padé delay)
-        G_design = design_G(model) if simplify else as_statespace(model.G_delay(), "G_delay")
-        W_m = as_statespace(model_error, "model_error")
-        if W_m.ninputs != 1 or W_m.noutputs != 1:
-            raise ValueError("model_error must be a SISO weight W_m(s)")
         if model_error_base not in ("design", "model"):
             raise ValueError(
                 f"model_error_base must be 'design' or 'model', got {model_error_base!r}"
             )
+        if creep_in_plant is None:
+            creep_in_plant = model_error_base == "model"
+        if not isinstance(creep_in_plant, (bool, np.bool_)):
+            raise ValueError(f"creep_in_plant must be True, False or None, got {creep_in_plant!r}")
+        # the model error is relative to the G designed on: [G_c] G_e G_v G_m (Padé delay)
+        G_design = (
+            design_G(model, creep=bool(creep_in_plant))
+            if simplify
+            else as_statespace(model.G_delay(), "G_delay")
+        )
+        W_m = as_statespace(model_error, "model_error")
+        if W_m.ninputs != 1 or W_m.noutputs != 1:
+            raise ValueError("model_error must be a SISO weight W_m(s)")
         if model_error_base == "model":  # the identification's: relative to G·e^{−s·delay}
             if not simplify:
                 raise ValueError("model_error_base='model' needs simplify=True (design_G)")
-            W_m = as_statespace(design_model_error(model, W_m), "design W_m")
+            W_m = as_statespace(
+                design_model_error(model, W_m, creep=bool(creep_in_plant)), "design W_m"
+            )
     else:
         G_design = G_full
         if simplify and hasattr(model, "G_ev"):
@@ -495,7 +511,7 @@ def design_feedback(
             # a sub-sample delay's Padé (poles decades above every mode) breaks SB10AD: the
             # synthesis plant goes without it, and the cover takes its error: G·Padé·(1 + W_m Δ)
             # = G (1 + δ) with |δ| ≤ |Padé − 1| + |W_m| (Padé is all-pass)
-            G_syn = as_statespace(model.G_ev() * model.G_m(), "G_e G_v G_m")
+            G_syn = design_G(model, creep=bool(creep_in_plant), delay=False)
             pade = delay_pade(model.delay)
             wm_mag = wm_mag + np.abs(freqresp(pade, 2 * np.pi * fc)[:, 0, 0] - 1.0)
         W_c = model_error_bound(fc, hg.w_u + (1 + hg.w_u) * wm_mag, order=3, margin=1.0)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import control
 import numpy as np
+from scipy.linalg import matrix_balance
 from scipy.optimize import least_squares
 
 from .dk import ScaleFit, _bounds, _logmag, fit_scale, freqresp
@@ -94,36 +95,110 @@ def model_error_bound(
     return control.tf(sf.num, sf.den)
 
 
-def design_G(model, pade_order: int = 2) -> control.StateSpace:
+def design_G(
+    model, pade_order: int = 2, *, creep: bool = False, delay: bool = True
+) -> control.StateSpace:
     """The rational G the synthesis designs on when a model error is given: G_e · G_v · G_m
-    (no creep: a slow unity-high-frequency gain change that the integral action removes and
-    W_m covers) times a Padé approximant of the model's delay."""
-    g = model.G_ev() * model.G_m()
-    if getattr(model, "delay", 0.0):
-        g = g * delay_pade(model.delay, pade_order)
+    times a Padé approximant of the model's delay; with ``creep`` also the creep G_c in front
+    (G_c · G_e · G_v · G_m · Padé, ``model.G()`` with the Padé), else none (a slow
+    unity-high-frequency gain change that the integral action removes and W_m must cover).
+
+    With ``creep`` it is built as a series connection of well-scaled sections (each creep pair
+    (s + z)/(s + p) = 1 + (z − p)/(s + p), the RC pole and every second-order mode in the
+    scaled form ẋ₁ = ω x₂, ẋ₂ = −ω x₁ − 2ζω x₂ + ω u, the Padé balanced), not from the product
+    polynomial, whose companion form spans the poles' 8–9 decades (‖B‖ 1e-6 against ‖C‖ 1e5):
+    SB10AD's Riccati solutions on the D-scaled plant failed on that (identified
+    two_modes_disturbed, 5 creep pairs: γ 11 for a scaling whose bound was 1.19).
+    ``delay=False`` leaves the Padé out (the synthesis plant of a sub-sample delay,
+    :func:`fast_pade`)."""
+    has_delay = bool(delay and getattr(model, "delay", 0.0))
+    if not (creep and getattr(model, "creep_zeros", ())):
+        g = model.G_ev() * model.G_m()
+        if has_delay:
+            g = g * delay_pade(model.delay, pade_order)
+        return as_statespace(g, "design G")
+    parts = [
+        control.ss([[-p]], [[1.0]], [[z - p]], [[1.0]])
+        for z, p in zip(model.creep_zeros, model.creep_poles)
+    ]
+    if getattr(model, "tau", 0.0):
+        parts.append(control.ss([[-1.0 / model.tau]], [[1.0 / model.tau]], [[1.0]], [[0.0]]))
+    modes = [(model.amp_wn, model.amp_zeta, 1.0), (model.mech_wn, model.mech_zeta, model.gain)]
+    modes += [(wn, z, 1.0) for wn, z in model.extra_modes]
+    for wn, z, k in modes:
+        parts.append(
+            control.ss([[0.0, wn], [-wn, -2.0 * z * wn]], [[0.0], [wn]], [[k, 0.0]], [[0.0]])
+        )
+    if has_delay:
+        pd = control.ss(delay_pade(model.delay, pade_order))
+        _, (sc, _) = matrix_balance(np.asarray(pd.A, float), permute=False, separate=True)
+        parts.append(
+            control.ss(
+                np.asarray(pd.A) * sc[None, :] / sc[:, None],
+                np.asarray(pd.B) / sc[:, None],
+                np.asarray(pd.C) * sc[None, :],
+                pd.D,
+            )
+        )
+    g = parts[0]
+    for q in parts[1:]:
+        g = control.series(g, q)
     return as_statespace(g, "design G")
 
 
-def design_model_error(model, W_m, *, order: int = 6, f_hz=None, pade_order: int = 2):
+def design_model_error(
+    model, W_m, *, order: int = 6, f_hz=None, pade_order: int = 2, creep: bool = False
+):
     """A W_m relative to :func:`design_G` from one relative to the whole model.
 
     Identification's W_m bounds |Ĝ/G − 1| with Ĝ = ``model.G()``·e^{−s·delay}: the creep and
     the exact delay are in the model it is relative to, while the synthesis designs on
-    G_d = :func:`design_G` (no creep, a Padé for the delay). The stage is then
-    G_d · r · (1 + W_m Δ), r = G_c·e^{−s·delay}/Padé, i.e. G_d (1 + δ) with
+    G_d = :func:`design_G` (a Padé for the delay; the creep only with ``creep``). The stage is
+    then G_d · r · (1 + W_m Δ), r = G_c·e^{−s·delay}/Padé (r = e^{−s·delay}/Padé with
+    ``creep``: only the Padé's error, all-pass, |r| = 1), i.e. G_d (1 + δ) with
     |δ| ≤ |r − 1| + |r|·|W_m| on every frequency; that envelope (0.001 Hz – 10 MHz, 600 points,
-    the proof grid's range and beyond) is bounded by :func:`model_error_bound` (``order`` real
-    poles and zeros, margin 1). Returns the TransferFunction."""
+    the proof grid's range and beyond; |r − 1| taken as |r| + 1 from ωτ = π on, where it
+    oscillates faster than any grid) is bounded by :func:`model_error_bound` (the tightest fit
+    of 1 … ``order`` poles, margin 1). With
+    ``creep`` and no delay W_m is returned as it is. Without ``creep`` the creep's whole slow gain change (8–17 %
+    below 1 Hz on the bench family, against an identified error of ≤ 0.25 % there) is counted
+    as model error. Returns the TransferFunction."""
     f = np.logspace(-3, 7, 600) if f_hz is None else np.asarray(f_hz, float)
-    w = 2 * np.pi * f
     W = as_statespace(W_m, "W_m")
     if W.ninputs != 1 or W.noutputs != 1:
         raise ValueError("W_m must be a SISO weight")
-    g_d = freqresp(design_G(model, pade_order), w)[:, 0, 0]
-    g_t = freqresp(as_statespace(model.G(), "model.G()"), w)[:, 0, 0]
-    r = g_t * np.exp(-1j * w * float(getattr(model, "delay", 0.0) or 0.0)) / g_d
-    env = np.abs(r - 1.0) + np.abs(r) * np.abs(freqresp(W, w)[:, 0, 0])
-    return model_error_bound(f, env, order=order, margin=1.0)
+    delay = float(getattr(model, "delay", 0.0) or 0.0)
+    if creep and not delay:
+        return control.tf(W)  # G_d is model.G() itself: nothing to add
+    w = 2 * np.pi * f
+    # r from the factors themselves (the ratio of two realisations' responses loses every
+    # digit above ~100 kHz, where G is ~1e-20)
+    s = 1j * w
+    r = np.exp(-s * delay)
+    if delay:
+        num, den = control.pade(delay, int(pade_order))
+        r = r * np.polyval(den, s) / np.polyval(num, s)
+    if not creep:
+        for z, p in zip(getattr(model, "creep_zeros", ()), getattr(model, "creep_poles", ())):
+            r = r * (s + z) / (s + p)
+    err = np.abs(r - 1.0)
+    if creep:  # the Padé's error alone: rising until ωτ = π
+        err = np.maximum.accumulate(err)
+    # above ωτ = π, |r − 1| oscillates between 0 and |r| + 1 (the Padé tends to 1, e^{−jωτ}
+    # does not), faster than any log grid samples it: take that bound there
+    fast = w * delay >= np.pi
+    err[fast] = np.abs(r[fast]) + 1.0
+    env = err + np.abs(r) * np.abs(freqresp(W, w)[:, 0, 0])
+    # the tightest of the fits of 1 … ``order`` poles (mean log-excess over the envelope; each
+    # bounds it on the grid): one of the full order alone can end far above a smooth envelope
+    # (W_m of the identified narrow_density with the creep in G_d: 6.2 % where it is 0.55 %)
+    best, best_excess = None, np.inf
+    for n in range(1, int(order) + 1):
+        Wn = model_error_bound(f, env, order=n, margin=1.0)
+        excess = float(np.mean(np.log(np.abs(freqresp(as_statespace(Wn), w)[:, 0, 0]) / env)))
+        if excess < best_excess - 1e-3:
+            best, best_excess = Wn, excess
+    return best
 
 
 def delay_pade(delay: float, pade_order: int = 2) -> control.TransferFunction:
