@@ -92,3 +92,17 @@ def test_no_delay_and_creep_in_the_plant_keeps_w_m_itself():
 def test_creep_in_plant_bad_value_is_refused(member):
     with pytest.raises(ValueError, match="creep_in_plant"):
         design_feedback(member, model_error=W_M_DELAY_2_MODE, creep_in_plant="yes")
+
+
+def test_synthesis_creep_bad_values_are_refused(member):
+    for bad in ((), ("yes",), True):
+        with pytest.raises(ValueError, match="synthesis_creep"):
+            design_feedback(
+                member, model_error=W_M_DELAY_2_MODE, model_error_base="model", synthesis_creep=bad
+            )
+    with pytest.raises(ValueError, match="synthesis_creep needs a model_error"):
+        design_feedback(member, synthesis_creep=(False,))
+    with pytest.raises(ValueError, match="model_error_base='model'"):
+        design_feedback(
+            member, model_error=W_M_DELAY_2_MODE, creep_in_plant=True, synthesis_creep=(False,)
+        )

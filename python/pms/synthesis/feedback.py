@@ -42,12 +42,13 @@ __all__ = ["ROBUST_DESIGNS", "FeedbackDesign", "design_feedback", "robust_design
 #: proof µ 0.85 / 0.79 / 0.90), by reference frequency (None: the paper's weights). Every one
 #: uses w1 = ``paper_w1_rolloff(100)`` and the polish on the true three-block structure.
 ROBUST_DESIGNS: dict = {
-    None: {"order": 4, "structure_polish": True},
+    None: {"order": 4, "structure_polish": True, "synthesis_creep": (True, False)},
     20.0: {
         "reference_gain": 25.0,
         "reference_zeta": 0.002,
         "order": 7,
         "structure_polish": True,
+        "synthesis_creep": (True, False),
         "d_orders": (2,),
         "max_iter": 10,
         "dk_options": {"patience": 3},
@@ -57,6 +58,7 @@ ROBUST_DESIGNS: dict = {
         "reference_zeta": 0.001,
         "order": 8,
         "structure_polish": True,
+        "synthesis_creep": (True, False),
         "d_orders": (2,),
         "max_iter": 10,
         "dk_options": {"patience": 3},
@@ -339,6 +341,7 @@ def design_feedback(
     structure_polish: bool = False,
     model_error_base: str = "design",
     creep_in_plant: bool | None = None,
+    synthesis_creep=None,
 ) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -475,13 +478,34 @@ def design_feedback(
         W_m = as_statespace(model_error, "model_error")
         if W_m.ninputs != 1 or W_m.noutputs != 1:
             raise ValueError("model_error must be a SISO weight W_m(s)")
+        syn_creep = (creep_in_plant,) if synthesis_creep is None else synthesis_creep
+        if (
+            not isinstance(syn_creep, (tuple, list))
+            or not syn_creep
+            or not all(isinstance(c, (bool, np.bool_)) for c in syn_creep)
+        ):
+            raise ValueError(
+                f"synthesis_creep must be a non-empty tuple of booleans, got {synthesis_creep!r}"
+            )
+        # a synthesis plant with the creep only when the proof's plant has it
+        syn_creep = tuple(dict.fromkeys(bool(c and creep_in_plant) for c in syn_creep))
+        W_m_model = W_m  # relative to the G without the creep, for a synthesis plant without it
         if model_error_base == "model":  # the identification's: relative to G·e^{−s·delay}
             if not simplify:
                 raise ValueError("model_error_base='model' needs simplify=True (design_G)")
+            if False in syn_creep and creep_in_plant:
+                W_m_model = as_statespace(design_model_error(model, W_m, creep=False), "W_m")
             W_m = as_statespace(
                 design_model_error(model, W_m, creep=bool(creep_in_plant)), "design W_m"
             )
+        elif False in syn_creep and creep_in_plant:
+            raise ValueError(
+                "synthesis_creep with False needs model_error_base='model' when the creep is "
+                "in the plant (a W_m relative to the creep-free G is not known otherwise)"
+            )
     else:
+        if synthesis_creep is not None:
+            raise ValueError("synthesis_creep needs a model_error")
         G_design = G_full
         if simplify and hasattr(model, "G_ev"):
             G_design = as_statespace(model.G_ev(), "model.G_ev()")
@@ -496,43 +520,47 @@ def design_feedback(
             raise ValueError(f"reference_hz must be a positive frequency, got {reference_hz!r}")
         w1_design = control.tf(w1) + reference_weight(reference_hz, reference_gain, reference_zeta)
     P = piezo_plant(G_design, hg.k_h, hg.w_u, w1_design, w2, wr, wn, w_m=W_m)
+    pw = (w1_design, w2, wr, wn)
     # synthesis plant: with a model error and ``cover``, Δ_u and Δ_m are covered by one 1×1
     # block k_h (1 + W_c Δ_c), |W_c| ≥ w_u + (1 + w_u)|W_m| (every (1 + w_u δ_u)(1 + W_m δ_m)
     # lies in that disc): D-K on two blocks converges (on three it does not), and the proof is
     # then done on the true three-block structure of P
-    W_c = None
-    G_syn = G_design
+    variants = [(G_design, P, blocks, None)]  # (G_syn, P_synthesis, its blocks, W_c)
     if W_m is not None and cover:
-        # to 10 MHz: an identified W_m keeps rising to ~1 MHz (a delay-like error), and a cover
-        # that stops at 100 kHz left the proof µ 1.29 at 1 MHz (paper bench, 600 Hz)
-        fc = np.logspace(-2, 7, 500)  # W_m and W_c are flat beyond (biproper fits)
-        wm_mag = np.abs(freqresp(W_m, 2 * np.pi * fc)[:, 0, 0])
-        if simplify and fast_pade(model):
-            # a sub-sample delay's Padé (poles decades above every mode) breaks SB10AD: the
-            # synthesis plant goes without it, and the cover takes its error: G·Padé·(1 + W_m Δ)
-            # = G (1 + δ) with |δ| ≤ |Padé − 1| + |W_m| (Padé is all-pass)
-            G_syn = design_G(model, creep=bool(creep_in_plant), delay=False)
-            pade = delay_pade(model.delay)
-            wm_mag = wm_mag + np.abs(freqresp(pade, 2 * np.pi * fc)[:, 0, 0] - 1.0)
-        W_c = model_error_bound(fc, hg.w_u + (1 + hg.w_u) * wm_mag, order=3, margin=1.0)
-        Ps, sblocks = piezo_plant(G_syn, hg.k_h, W_c, w1_design, w2, wr, wn), PIEZO_BLOCKS
-    else:
-        Ps, sblocks = P, blocks
+        variants = [
+            _cover_variant(model, c, W_m if c == creep_in_plant else W_m_model, hg, simplify, pw)
+            for c in syn_creep
+        ]
     # three blocks make every µ evaluation ~10× dearer: polish on a thinner grid (the proof
     # is on the independent grid anyway)
-    n_polish = 2000 if len(sblocks) == 2 else 600
+    n_polish = 2000 if len(variants[0][2]) == 2 else 600
     omega, omega_check = _grids(reference_hz, omega, omega_check, n_polish)
     omega_proof = _proof_grid(reference_hz, omega_proof)
     nunc = len(blocks) - 1  # the uncertainty channels (Δ_u[, Δ_m]) come first
     rs_blocks = blocks[:-1]
     # a higher D-scale order lowers µ of K_full but makes K_full harder to reduce: reduce each
-    # candidate and keep the one whose *reduced* controller has the smallest µ
+    # candidate and keep the one whose *reduced* controller has the smallest µ; with more than
+    # one synthesis plant, the best of each is judged by µ on the true structure of P
     t_dk = time.perf_counter()
-    best: _Reduced | None = None
-    for cand in _synthesise(Ps, method, omega, max_iter, d_orders, progress, sblocks, dk_options):
-        K, mu = _best_reduction(Ps, cand.K_full, order, omega, G_syn, hg.k_h, fast_hz, sblocks)
-        if best is None or mu.max() < best.mu.max():
-            best = _Reduced(K, mu, cand)
+    chosen, chosen_mu = None, np.inf
+    for G_syn, Ps, sblocks, W_c in variants:
+        best: _Reduced | None = None
+        for cand in _synthesise(
+            Ps, method, omega, max_iter, d_orders, progress, sblocks, dk_options
+        ):
+            K, mu = _best_reduction(Ps, cand.K_full, order, omega, G_syn, hg.k_h, fast_hz, sblocks)
+            if best is None or mu.max() < best.mu.max():
+                best = _Reduced(K, mu, cand)
+        score = 0.0
+        if len(variants) > 1:
+            score = (
+                float(closed_loop_mu(P, best.K, blocks, omega_check)[0].max())
+                if np.isfinite(best.mu.max())
+                else np.inf
+            )
+        if chosen is None or score < chosen_mu:
+            chosen, chosen_mu = (best, G_syn, Ps, sblocks, W_c), score
+    best, G_syn, Ps, sblocks, W_c = chosen
     dk_seconds = time.perf_counter() - t_dk
     K, mu, K_full = best.K, best.mu, best.source.K_full
     gamma, history = best.source.gamma, best.source.history
@@ -688,6 +716,29 @@ def design_feedback(
         err.design = design  # the unproven design, for inspection
         raise err
     return design
+
+
+def _cover_variant(model, creep, W_m, hg, simplify, weights):
+    """(G_syn, P_synthesis, its blocks, W_c): the synthesis plant with (``creep``) or without
+    the creep, Δ_u and Δ_m covered by one 1×1 block k_h (1 + W_c Δ_c),
+    |W_c| ≥ w_u + (1 + w_u)|W_m| (every (1 + w_u δ_u)(1 + W_m δ_m) lies in that disc), W_m
+    relative to that plant: D-K on two blocks converges (on three it does not), and the proof
+    is then done on the true three-block structure of P."""
+    G_syn = design_G(model, creep=creep) if simplify else as_statespace(model.G_delay())
+    # to 10 MHz: an identified W_m keeps rising to ~1 MHz (a delay-like error), and a cover
+    # that stops at 100 kHz left the proof µ 1.29 at 1 MHz (paper bench, 600 Hz)
+    fc = np.logspace(-2, 7, 500)  # W_m and W_c are flat beyond (biproper fits)
+    wm_mag = np.abs(freqresp(W_m, 2 * np.pi * fc)[:, 0, 0])
+    if simplify and fast_pade(model):
+        # a sub-sample delay's Padé (poles decades above every mode) breaks SB10AD: the
+        # synthesis plant goes without it, and the cover takes its error: G·Padé·(1 + W_m Δ)
+        # = G (1 + δ) with |δ| ≤ |Padé − 1| + |W_m| (Padé is all-pass)
+        G_syn = design_G(model, creep=creep, delay=False)
+        pade = delay_pade(model.delay)
+        wm_mag = wm_mag + np.abs(freqresp(pade, 2 * np.pi * fc)[:, 0, 0] - 1.0)
+    W_c = model_error_bound(fc, hg.w_u + (1 + hg.w_u) * wm_mag, order=3, margin=1.0)
+    w1, w2, wr, wn = weights
+    return G_syn, piezo_plant(G_syn, hg.k_h, W_c, w1, w2, wr, wn), PIEZO_BLOCKS, W_c
 
 
 def _mirror_slow_unstable_poles(K, w_floor: float):
