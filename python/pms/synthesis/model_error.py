@@ -157,18 +157,30 @@ def design_model_error(
     then G_d · r · (1 + W_m Δ), r = G_c·e^{−s·delay}/Padé (r = e^{−s·delay}/Padé with
     ``creep``: only the Padé's error, all-pass, |r| = 1), i.e. G_d (1 + δ) with
     |δ| ≤ |r − 1| + |r|·|W_m| on every frequency; that envelope (0.001 Hz – 10 MHz, 600 points,
-    the proof grid's range and beyond; |r − 1| taken as |r| + 1 from ωτ = π on, where it
-    oscillates faster than any grid) is bounded by :func:`model_error_bound` (the tightest fit
-    of 1 … ``order`` poles, margin 1). With
-    ``creep`` and no delay W_m is returned as it is. Without ``creep`` the creep's whole slow gain change (8–17 %
-    below 1 Hz on the bench family, against an identified error of ≤ 0.25 % there) is counted
-    as model error. Returns the TransferFunction."""
+    the proof grid's range and beyond) is bounded by :func:`model_error_bound` (margin 1).
+    With ``creep``: W_m itself without a delay; else r is taken from the Padé's polynomials
+    (not a ratio of two realisations' responses, which loses every digit above ~100 kHz),
+    |r − 1| as its running maximum and as 2 from ωτ = π on (where it oscillates faster than any
+    grid), and the tightest fit of 1 … ``order`` poles is kept (one of the full order alone can
+    end far above a smooth envelope). Without ``creep`` (one fit of ``order``, as before) the
+    creep's whole slow gain change (8–17 % below 1 Hz on the bench family, against an
+    identified error of ≤ 0.25 % there) is counted as model error. Returns the
+    TransferFunction."""
     f = np.logspace(-3, 7, 600) if f_hz is None else np.asarray(f_hz, float)
     W = as_statespace(W_m, "W_m")
     if W.ninputs != 1 or W.noutputs != 1:
         raise ValueError("W_m must be a SISO weight")
     delay = float(getattr(model, "delay", 0.0) or 0.0)
-    if creep and not delay:
+    if not creep:
+        # the conversion of the creep-free plant as it was (the designs it gave are candidates
+        # of design_feedback's synthesis_creep=(True, False), reproduced exactly)
+        w = 2 * np.pi * f
+        g_d = freqresp(design_G(model, pade_order), w)[:, 0, 0]
+        g_t = freqresp(as_statespace(model.G(), "model.G()"), w)[:, 0, 0]
+        r = g_t * np.exp(-1j * w * delay) / g_d
+        env = np.abs(r - 1.0) + np.abs(r) * np.abs(freqresp(W, w)[:, 0, 0])
+        return model_error_bound(f, env, order=order, margin=1.0)
+    if not delay:
         return control.tf(W)  # G_d is model.G() itself: nothing to add
     w = 2 * np.pi * f
     # r from the factors themselves (the ratio of two realisations' responses loses every
@@ -178,12 +190,7 @@ def design_model_error(
     if delay:
         num, den = control.pade(delay, int(pade_order))
         r = r * np.polyval(den, s) / np.polyval(num, s)
-    if not creep:
-        for z, p in zip(getattr(model, "creep_zeros", ()), getattr(model, "creep_poles", ())):
-            r = r * (s + z) / (s + p)
-    err = np.abs(r - 1.0)
-    if creep:  # the Padé's error alone: rising until ωτ = π
-        err = np.maximum.accumulate(err)
+    err = np.maximum.accumulate(np.abs(r - 1.0))  # the Padé's error: rising until ωτ = π
     # above ωτ = π, |r − 1| oscillates between 0 and |r| + 1 (the Padé tends to 1, e^{−jωτ}
     # does not), faster than any log grid samples it: take that bound there
     fast = w * delay >= np.pi
