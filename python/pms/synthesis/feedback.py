@@ -134,6 +134,7 @@ class FeedbackDesign:
     seconds: float = float("nan")
     dk_seconds: float = float("nan")
     structure_polish_mu: dict = field(default_factory=dict)
+    synthesis_creep: bool | None = None
 
     def summary(self) -> dict:
         """The design's figures for a report: γ, robust-performance µ, method, design margins
@@ -411,8 +412,9 @@ def design_feedback(
     ``synthesis_creep`` (a tuple of booleans, default ``(creep_in_plant,)``) says which
     synthesis plants the D-K runs on: with the creep (only when ``creep_in_plant``) and/or
     without it (then the cover takes the creep as error, with the W_m converted to the
-    creep-free G); each one's best reduced K is scored by µ on the true three-block ``P`` and
-    the lower wins (:data:`ROBUST_DESIGNS` try both: on the identified members the creep in
+    creep-free G); a whole design is made on each and the one whose F_l(P, K) has the lower µ
+    on the polish grid (P, with the creep, is the same for all) is returned, with
+    ``synthesis_creep`` saying which plant won (:data:`ROBUST_DESIGNS` try both: on the identified members the creep in
     the synthesis plant won for delay_2_mode's paper weights, 1.27 → 0.95, and lost for
     narrow_density's reference-aware designs, 0.84 → 1.34). ``P`` has the
     structure diag(Δ_u 1×1, Δ_m 1×1, Δ_P 3×2) (``blocks``). With ``cover`` (default) the D-K,
@@ -458,6 +460,7 @@ def design_feedback(
     ``mu_peak``: the robust-stability µ, max over ω of |w_u k_h K G/(1 + k_h K G)| on the design
     plant, < 1 ⇔ stable for every complex gain k_h(1 + w_u Δ), |Δ| ≤ 1).
     """
+    args = dict(locals())  # for one design per synthesis plant (synthesis_creep)
     t_start = time.perf_counter()
     if method not in ("dk", "mixsyn"):
         raise ValueError(f"method must be 'dk' or 'mixsyn', got {method!r}")
@@ -496,6 +499,8 @@ def design_feedback(
             )
         # a synthesis plant with the creep only when the proof's plant has it
         syn_creep = tuple(dict.fromkeys(bool(c and creep_in_plant) for c in syn_creep))
+        if len(syn_creep) > 1:
+            return _best_of_synthesis_plants(args, syn_creep, creep_in_plant)
         W_m_model = W_m  # relative to the G without the creep, for a synthesis plant without it
         if model_error_base == "model":  # the identification's: relative to G·e^{−s·delay}
             if not simplify:
@@ -532,42 +537,31 @@ def design_feedback(
     # block k_h (1 + W_c Δ_c), |W_c| ≥ w_u + (1 + w_u)|W_m| (every (1 + w_u δ_u)(1 + W_m δ_m)
     # lies in that disc): D-K on two blocks converges (on three it does not), and the proof is
     # then done on the true three-block structure of P
-    variants = [(G_design, P, blocks, None)]  # (G_syn, P_synthesis, its blocks, W_c)
+    G_syn, Ps, sblocks, W_c = G_design, P, blocks, None
     if W_m is not None and cover:
-        variants = [
-            _cover_variant(model, c, W_m if c == creep_in_plant else W_m_model, hg, simplify, pw)
-            for c in syn_creep
-        ]
+        G_syn, Ps, sblocks, W_c = _cover_variant(
+            model,
+            syn_creep[0],
+            W_m if syn_creep[0] == creep_in_plant else W_m_model,
+            hg,
+            simplify,
+            pw,
+        )
     # three blocks make every µ evaluation ~10× dearer: polish on a thinner grid (the proof
     # is on the independent grid anyway)
-    n_polish = 2000 if len(variants[0][2]) == 2 else 600
+    n_polish = 2000 if len(sblocks) == 2 else 600
     omega, omega_check = _grids(reference_hz, omega, omega_check, n_polish)
     omega_proof = _proof_grid(reference_hz, omega_proof)
     nunc = len(blocks) - 1  # the uncertainty channels (Δ_u[, Δ_m]) come first
     rs_blocks = blocks[:-1]
     # a higher D-scale order lowers µ of K_full but makes K_full harder to reduce: reduce each
-    # candidate and keep the one whose *reduced* controller has the smallest µ; with more than
-    # one synthesis plant, the best of each is judged by µ on the true structure of P
+    # candidate and keep the one whose *reduced* controller has the smallest µ
     t_dk = time.perf_counter()
-    chosen, chosen_mu = None, np.inf
-    for G_syn, Ps, sblocks, W_c in variants:
-        best: _Reduced | None = None
-        for cand in _synthesise(
-            Ps, method, omega, max_iter, d_orders, progress, sblocks, dk_options
-        ):
-            K, mu = _best_reduction(Ps, cand.K_full, order, omega, G_syn, hg.k_h, fast_hz, sblocks)
-            if best is None or mu.max() < best.mu.max():
-                best = _Reduced(K, mu, cand)
-        score = 0.0
-        if len(variants) > 1:
-            score = (
-                float(closed_loop_mu(P, best.K, blocks, omega_check)[0].max())
-                if np.isfinite(best.mu.max())
-                else np.inf
-            )
-        if chosen is None or score < chosen_mu:
-            chosen, chosen_mu = (best, G_syn, Ps, sblocks, W_c), score
-    best, G_syn, Ps, sblocks, W_c = chosen
+    best: _Reduced | None = None
+    for cand in _synthesise(Ps, method, omega, max_iter, d_orders, progress, sblocks, dk_options):
+        K, mu = _best_reduction(Ps, cand.K_full, order, omega, G_syn, hg.k_h, fast_hz, sblocks)
+        if best is None or mu.max() < best.mu.max():
+            best = _Reduced(K, mu, cand)
     dk_seconds = time.perf_counter() - t_dk
     K, mu, K_full = best.K, best.mu, best.source.K_full
     gamma, history = best.source.gamma, best.source.history
@@ -717,12 +711,39 @@ def design_feedback(
         seconds=time.perf_counter() - t_start,
         dk_seconds=dk_seconds,
         structure_polish_mu=sp_log,
+        synthesis_creep=None if W_m is None or not cover else bool(syn_creep[0]),
     )
     if require_proof and not (rp and rsp and sampled["all_stable"]):
         err = DesignInfeasible("design_feedback: the requirement is not met: " + "; ".join(notes))
         err.design = design  # the unproven design, for inspection
         raise err
     return design
+
+
+def _best_of_synthesis_plants(args, syn_creep, creep_in_plant) -> FeedbackDesign:
+    """One whole design per synthesis plant of ``syn_creep`` (D-K, reduction, polish, structure
+    polish, proof), the one with the lower µ of F_l(P, K) on the polish grid (the proof's plant
+    P is the same for all; the proof grid stays independent) returned, with the seconds of all
+    in ``seconds`` and ``dk_seconds``. A plant whose design raises DesignInfeasible loses; when
+    all do, the last error is raised."""
+    model = args.pop("model")
+    designs, err = [], None
+    for c in syn_creep:
+        try:
+            d = design_feedback(
+                model, **{**args, "synthesis_creep": (c,), "creep_in_plant": creep_in_plant}
+            )
+        except DesignInfeasible as e:
+            err = e
+            continue
+        score = float(closed_loop_mu(d.P, d.K, d.blocks, d.omega, check_stability=False)[0].max())
+        designs.append((score, d))
+    if not designs:
+        raise err
+    best = min(designs, key=lambda x: x[0])[1]
+    best.seconds = float(sum(d.seconds for _, d in designs))
+    best.dk_seconds = float(sum(d.dk_seconds for _, d in designs))
+    return best
 
 
 def _cover_variant(model, creep, W_m, hg, simplify, weights):
