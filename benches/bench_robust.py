@@ -130,6 +130,7 @@ def run(model, label: str, designs, order: int | None, W_m=None, settings="bench
             print(
                 f"    structure polish (3 blocks, its grid): µ {sp['before']:.4f} → {sp['after']:.4f}"
             )
+        print(f"    synthesis plant with the creep: {d.synthesis_creep}")
         if s["proof_notes"]:
             print(f"    why not: {s['proof_notes']}")
         ROWS.append(
