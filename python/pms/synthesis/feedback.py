@@ -407,16 +407,17 @@ def design_feedback(
     the plant designed on and proven with, so that it is not counted as model error: on the
     identified bench members it made W_m 8–17 % below 1 Hz where the identification's own is
     0.5–2 % (and its true error ≤ 0.25 %), and delay_2_mode's paper-weights design went from
-    µ 1.27 (peak at 0.007 Hz) to 0.95. The plant becomes y = G (1 + W_m Δ_m) Γ(u) with
+    proof µ 1.27 (peak at 0.007 Hz) to 1.15 (peak at 303 Hz). The plant becomes y = G (1 + W_m Δ_m) Γ(u) with
     G = [G_c·]G_e·G_v·G_m·Padé(delay) (:func:`~pms.synthesis.model_error.design_G`).
     ``synthesis_creep`` (a tuple of booleans, default ``(creep_in_plant,)``) says which
     synthesis plants the D-K runs on: with the creep (only when ``creep_in_plant``) and/or
     without it (then the cover takes the creep as error, with the W_m converted to the
     creep-free G); a whole design is made on each and the one whose F_l(P, K) has the lower µ
     on the polish grid (P, with the creep, is the same for all) is returned, with
-    ``synthesis_creep`` saying which plant won (:data:`ROBUST_DESIGNS` try both: on the identified members the creep in
-    the synthesis plant won for delay_2_mode's paper weights, 1.27 → 0.95, and lost for
-    narrow_density's reference-aware designs, 0.84 → 1.34). ``P`` has the
+    ``synthesis_creep`` saying which plant won (:data:`ROBUST_DESIGNS` try both; with the creep
+    in the synthesis plant alone narrow_density's reference-aware designs ended at 1.34 / 1.37,
+    without it at 0.85 / 0.86; the D-K outcome is very sensitive to the plant: see
+    benches/bench_robust.py). ``P`` has the
     structure diag(Δ_u 1×1, Δ_m 1×1, Δ_P 3×2) (``blocks``). With ``cover`` (default) the D-K,
     reduction and polish run on ``P_synthesis``, where Δ_u and Δ_m are covered by one 1×1 block
     of weight |W_c| ≥ w_u + (1 + w_u)|W_m| (D-K on the two scalar blocks of one SISO loop does
