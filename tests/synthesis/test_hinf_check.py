@@ -110,6 +110,7 @@ def test_identified_bench_600hz_design_with_w_m_is_stable_and_proven(bench_like)
         d_orders=(2,),
         max_iter=10,
         dk_options={"patience": 3},
+        synthesis_creep=(True, False),
     )
     assert np.max(np.linalg.eigvals(np.asarray(d.K.A)).real) < 0
     assert d.robust_performance_proven and d.mu_check_peak < 0.88
