@@ -42,12 +42,13 @@ __all__ = ["ROBUST_DESIGNS", "FeedbackDesign", "design_feedback", "robust_design
 #: proof µ 0.85 / 0.79 / 0.90), by reference frequency (None: the paper's weights). Every one
 #: uses w1 = ``paper_w1_rolloff(100)`` and the polish on the true three-block structure.
 ROBUST_DESIGNS: dict = {
-    None: {"order": 4, "structure_polish": True},
+    None: {"order": 4, "structure_polish": True, "synthesis_creep": (True, False)},
     20.0: {
         "reference_gain": 25.0,
         "reference_zeta": 0.002,
         "order": 7,
         "structure_polish": True,
+        "synthesis_creep": (True, False),
         "d_orders": (2,),
         "max_iter": 10,
         "dk_options": {"patience": 3},
@@ -57,6 +58,7 @@ ROBUST_DESIGNS: dict = {
         "reference_zeta": 0.001,
         "order": 8,
         "structure_polish": True,
+        "synthesis_creep": (True, False),
         "d_orders": (2,),
         "max_iter": 10,
         "dk_options": {"patience": 3},
@@ -132,6 +134,7 @@ class FeedbackDesign:
     seconds: float = float("nan")
     dk_seconds: float = float("nan")
     structure_polish_mu: dict = field(default_factory=dict)
+    synthesis_creep: bool | None = None
 
     def summary(self) -> dict:
         """The design's figures for a report: γ, robust-performance µ, method, design margins
@@ -338,6 +341,8 @@ def design_feedback(
     dk_options: dict | None = None,
     structure_polish: bool = False,
     model_error_base: str = "design",
+    creep_in_plant: bool | None = None,
+    synthesis_creep=None,
 ) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -396,9 +401,23 @@ def design_feedback(
     behaviour above). With ``model_error_base="design"`` (default) W_m is relative to the G
     designed on (below); with ``"model"`` it is relative to ``model.G()``·e^{−s·delay}, creep and
     exact delay included, as identification reports it (``Identification.W_m``), and is first
-    converted by :func:`~pms.synthesis.model_error.design_model_error` (the creep's and the
-    Padé's error added; ``model_error`` on the result is the converted W_m). The plant becomes y = G (1 + W_m Δ_m) Γ(u) with G = G_e·G_v·G_m·Padé(delay)
-    (:func:`~pms.synthesis.model_error.design_G`; the creep is left to W_m), ``P`` has the
+    converted by :func:`~pms.synthesis.model_error.design_model_error` (the Padé's error
+    added; ``model_error`` on the result is the converted W_m). ``creep_in_plant`` (default:
+    True with ``model_error_base="model"``, False with ``"design"``) puts the creep G_c into
+    the plant designed on and proven with, so that it is not counted as model error: on the
+    identified bench members it made W_m 8–17 % below 1 Hz where the identification's own is
+    0.5–2 % (and its true error ≤ 0.25 %), and delay_2_mode's paper-weights design went from
+    proof µ 1.27 (peak at 0.007 Hz) to 1.15 (peak at 303 Hz). The plant becomes y = G (1 + W_m Δ_m) Γ(u) with
+    G = [G_c·]G_e·G_v·G_m·Padé(delay) (:func:`~pms.synthesis.model_error.design_G`).
+    ``synthesis_creep`` (a tuple of booleans, default ``(creep_in_plant,)``) says which
+    synthesis plants the D-K runs on: with the creep (only when ``creep_in_plant``) and/or
+    without it (then the cover takes the creep as error, with the W_m converted to the
+    creep-free G); a whole design is made on each and the one whose F_l(P, K) has the lower µ
+    on the polish grid (P, with the creep, is the same for all) is returned, with
+    ``synthesis_creep`` saying which plant won (:data:`ROBUST_DESIGNS` try both; with the creep
+    in the synthesis plant alone narrow_density's reference-aware designs ended at 1.34 / 1.37,
+    without it at 0.85 / 0.86; the D-K outcome is very sensitive to the plant: see
+    benches/bench_robust.py). ``P`` has the
     structure diag(Δ_u 1×1, Δ_m 1×1, Δ_P 3×2) (``blocks``). With ``cover`` (default) the D-K,
     reduction and polish run on ``P_synthesis``, where Δ_u and Δ_m are covered by one 1×1 block
     of weight |W_c| ≥ w_u + (1 + w_u)|W_m| (D-K on the two scalar blocks of one SISO loop does
@@ -442,6 +461,7 @@ def design_feedback(
     ``mu_peak``: the robust-stability µ, max over ω of |w_u k_h K G/(1 + k_h K G)| on the design
     plant, < 1 ⇔ stable for every complex gain k_h(1 + w_u Δ), |Δ| ≤ 1).
     """
+    args = dict(locals())  # for one design per synthesis plant (synthesis_creep)
     t_start = time.perf_counter()
     if method not in ("dk", "mixsyn"):
         raise ValueError(f"method must be 'dk' or 'mixsyn', got {method!r}")
@@ -452,20 +472,53 @@ def design_feedback(
             raise ValueError(f"{nm} must be a positive finite number, got {v!r}")
     G_full = as_statespace(model.G(), "model.G()")
     if model_error is not None:
-        # the model error is relative to the G designed on: G_e G_v G_m (Padé delay)
-        G_design = design_G(model) if simplify else as_statespace(model.G_delay(), "G_delay")
-        W_m = as_statespace(model_error, "model_error")
-        if W_m.ninputs != 1 or W_m.noutputs != 1:
-            raise ValueError("model_error must be a SISO weight W_m(s)")
         if model_error_base not in ("design", "model"):
             raise ValueError(
                 f"model_error_base must be 'design' or 'model', got {model_error_base!r}"
             )
+        if creep_in_plant is None:
+            creep_in_plant = model_error_base == "model"
+        if not isinstance(creep_in_plant, (bool, np.bool_)):
+            raise ValueError(f"creep_in_plant must be True, False or None, got {creep_in_plant!r}")
+        # the model error is relative to the G designed on: [G_c] G_e G_v G_m (Padé delay)
+        G_design = (
+            design_G(model, creep=bool(creep_in_plant))
+            if simplify
+            else as_statespace(model.G_delay(), "G_delay")
+        )
+        W_m = as_statespace(model_error, "model_error")
+        if W_m.ninputs != 1 or W_m.noutputs != 1:
+            raise ValueError("model_error must be a SISO weight W_m(s)")
+        syn_creep = (creep_in_plant,) if synthesis_creep is None else synthesis_creep
+        if (
+            not isinstance(syn_creep, (tuple, list))
+            or not syn_creep
+            or not all(isinstance(c, (bool, np.bool_)) for c in syn_creep)
+        ):
+            raise ValueError(
+                f"synthesis_creep must be a non-empty tuple of booleans, got {synthesis_creep!r}"
+            )
+        # a synthesis plant with the creep only when the proof's plant has it
+        syn_creep = tuple(dict.fromkeys(bool(c and creep_in_plant) for c in syn_creep))
+        if len(syn_creep) > 1:
+            return _best_of_synthesis_plants(args, syn_creep, creep_in_plant)
+        W_m_model = W_m  # relative to the G without the creep, for a synthesis plant without it
         if model_error_base == "model":  # the identification's: relative to G·e^{−s·delay}
             if not simplify:
                 raise ValueError("model_error_base='model' needs simplify=True (design_G)")
-            W_m = as_statespace(design_model_error(model, W_m), "design W_m")
+            if False in syn_creep and creep_in_plant:
+                W_m_model = as_statespace(design_model_error(model, W_m, creep=False), "W_m")
+            W_m = as_statespace(
+                design_model_error(model, W_m, creep=bool(creep_in_plant)), "design W_m"
+            )
+        elif False in syn_creep and creep_in_plant:
+            raise ValueError(
+                "synthesis_creep with False needs model_error_base='model' when the creep is "
+                "in the plant (a W_m relative to the creep-free G is not known otherwise)"
+            )
     else:
+        if synthesis_creep is not None:
+            raise ValueError("synthesis_creep needs a model_error")
         G_design = G_full
         if simplify and hasattr(model, "G_ev"):
             G_design = as_statespace(model.G_ev(), "model.G_ev()")
@@ -480,28 +533,21 @@ def design_feedback(
             raise ValueError(f"reference_hz must be a positive frequency, got {reference_hz!r}")
         w1_design = control.tf(w1) + reference_weight(reference_hz, reference_gain, reference_zeta)
     P = piezo_plant(G_design, hg.k_h, hg.w_u, w1_design, w2, wr, wn, w_m=W_m)
+    pw = (w1_design, w2, wr, wn)
     # synthesis plant: with a model error and ``cover``, Δ_u and Δ_m are covered by one 1×1
     # block k_h (1 + W_c Δ_c), |W_c| ≥ w_u + (1 + w_u)|W_m| (every (1 + w_u δ_u)(1 + W_m δ_m)
     # lies in that disc): D-K on two blocks converges (on three it does not), and the proof is
     # then done on the true three-block structure of P
-    W_c = None
-    G_syn = G_design
+    G_syn, Ps, sblocks, W_c = G_design, P, blocks, None
     if W_m is not None and cover:
-        # to 10 MHz: an identified W_m keeps rising to ~1 MHz (a delay-like error), and a cover
-        # that stops at 100 kHz left the proof µ 1.29 at 1 MHz (paper bench, 600 Hz)
-        fc = np.logspace(-2, 7, 500)  # W_m and W_c are flat beyond (biproper fits)
-        wm_mag = np.abs(freqresp(W_m, 2 * np.pi * fc)[:, 0, 0])
-        if simplify and fast_pade(model):
-            # a sub-sample delay's Padé (poles decades above every mode) breaks SB10AD: the
-            # synthesis plant goes without it, and the cover takes its error: G·Padé·(1 + W_m Δ)
-            # = G (1 + δ) with |δ| ≤ |Padé − 1| + |W_m| (Padé is all-pass)
-            G_syn = as_statespace(model.G_ev() * model.G_m(), "G_e G_v G_m")
-            pade = delay_pade(model.delay)
-            wm_mag = wm_mag + np.abs(freqresp(pade, 2 * np.pi * fc)[:, 0, 0] - 1.0)
-        W_c = model_error_bound(fc, hg.w_u + (1 + hg.w_u) * wm_mag, order=3, margin=1.0)
-        Ps, sblocks = piezo_plant(G_syn, hg.k_h, W_c, w1_design, w2, wr, wn), PIEZO_BLOCKS
-    else:
-        Ps, sblocks = P, blocks
+        G_syn, Ps, sblocks, W_c = _cover_variant(
+            model,
+            syn_creep[0],
+            W_m if syn_creep[0] == creep_in_plant else W_m_model,
+            hg,
+            simplify,
+            pw,
+        )
     # three blocks make every µ evaluation ~10× dearer: polish on a thinner grid (the proof
     # is on the independent grid anyway)
     n_polish = 2000 if len(sblocks) == 2 else 600
@@ -666,12 +712,62 @@ def design_feedback(
         seconds=time.perf_counter() - t_start,
         dk_seconds=dk_seconds,
         structure_polish_mu=sp_log,
+        synthesis_creep=None if W_m is None or not cover else bool(syn_creep[0]),
     )
     if require_proof and not (rp and rsp and sampled["all_stable"]):
         err = DesignInfeasible("design_feedback: the requirement is not met: " + "; ".join(notes))
         err.design = design  # the unproven design, for inspection
         raise err
     return design
+
+
+def _best_of_synthesis_plants(args, syn_creep, creep_in_plant) -> FeedbackDesign:
+    """One whole design per synthesis plant of ``syn_creep`` (D-K, reduction, polish, structure
+    polish, proof), the one with the lower µ of F_l(P, K) on the polish grid (the proof's plant
+    P is the same for all; the proof grid stays independent) returned, with the seconds of all
+    in ``seconds`` and ``dk_seconds``. A plant whose design raises DesignInfeasible loses; when
+    all do, the last error is raised."""
+    model = args.pop("model")
+    designs, err = [], None
+    for c in syn_creep:
+        try:
+            d = design_feedback(
+                model, **{**args, "synthesis_creep": (c,), "creep_in_plant": creep_in_plant}
+            )
+        except DesignInfeasible as e:
+            err = e
+            continue
+        score = float(closed_loop_mu(d.P, d.K, d.blocks, d.omega, check_stability=False)[0].max())
+        designs.append((score, d))
+    if not designs:
+        raise err
+    best = min(designs, key=lambda x: x[0])[1]
+    best.seconds = float(sum(d.seconds for _, d in designs))
+    best.dk_seconds = float(sum(d.dk_seconds for _, d in designs))
+    return best
+
+
+def _cover_variant(model, creep, W_m, hg, simplify, weights):
+    """(G_syn, P_synthesis, its blocks, W_c): the synthesis plant with (``creep``) or without
+    the creep, Δ_u and Δ_m covered by one 1×1 block k_h (1 + W_c Δ_c),
+    |W_c| ≥ w_u + (1 + w_u)|W_m| (every (1 + w_u δ_u)(1 + W_m δ_m) lies in that disc), W_m
+    relative to that plant: D-K on two blocks converges (on three it does not), and the proof
+    is then done on the true three-block structure of P."""
+    G_syn = design_G(model, creep=creep) if simplify else as_statespace(model.G_delay())
+    # to 10 MHz: an identified W_m keeps rising to ~1 MHz (a delay-like error), and a cover
+    # that stops at 100 kHz left the proof µ 1.29 at 1 MHz (paper bench, 600 Hz)
+    fc = np.logspace(-2, 7, 500)  # W_m and W_c are flat beyond (biproper fits)
+    wm_mag = np.abs(freqresp(W_m, 2 * np.pi * fc)[:, 0, 0])
+    if simplify and fast_pade(model):
+        # a sub-sample delay's Padé (poles decades above every mode) breaks SB10AD: the
+        # synthesis plant goes without it, and the cover takes its error: G·Padé·(1 + W_m Δ)
+        # = G (1 + δ) with |δ| ≤ |Padé − 1| + |W_m| (Padé is all-pass)
+        G_syn = design_G(model, creep=creep, delay=False)
+        pade = delay_pade(model.delay)
+        wm_mag = wm_mag + np.abs(freqresp(pade, 2 * np.pi * fc)[:, 0, 0] - 1.0)
+    W_c = model_error_bound(fc, hg.w_u + (1 + hg.w_u) * wm_mag, order=3, margin=1.0)
+    w1, w2, wr, wn = weights
+    return G_syn, piezo_plant(G_syn, hg.k_h, W_c, w1, w2, wr, wn), PIEZO_BLOCKS, W_c
 
 
 def _mirror_slow_unstable_poles(K, w_floor: float):
