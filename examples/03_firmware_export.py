@@ -43,15 +43,15 @@ for name in ("coeffs.rs", "coeffs.h"):
     status = pms.cli.main(["export-coefficients", str(saved), "-o", str(out / name)])
     assert status == 0, f"pms export-coefficients failed ({status})"
 
-# 4. The Rust file holds the design's doubles exactly: read the feedback K back and compare
-#    (its state space and its anti-windup tracking gain, FEEDBACK_A / FEEDBACK_L).
+# 4. The Rust file holds the design's doubles exactly: read FEEDBACK_SOS back and compare.
 rust = (out / "coeffs.rs").read_text()
-K = design.core.feedback
-for const, want in (("FEEDBACK_A", K.A), ("FEEDBACK_L", K.tracking)):
-    text = re.search(rf"pub const {const}: &\[f64\] = &\[(.*?)\];", rust, re.DOTALL).group(1)
-    exported = np.array([float(x) for x in text.split(",")])
-    assert np.array_equal(exported, np.ravel(want)), f"exported {const} differs"
-print(f"FEEDBACK_A / FEEDBACK_L: {K.order} states, equal to the design's to the last bit")
+block = re.search(r"pub const FEEDBACK_SOS: &\[\[f64; 6\]\] = &\[(.*?)\];", rust, re.DOTALL).group(
+    1
+)
+rows = re.findall(r"\[([^\]]*)\]", block)
+exported = np.array([[float(x) for x in row.split(",")] for row in rows])
+assert np.array_equal(exported, design.core.feedback.sos), "exported feedback differs"
+print(f"FEEDBACK_SOS: {exported.shape[0]} sections, equal to the design's to the last bit")
 
 # 5. Load the design back and step both controllers on the same reference and measurements.
 loaded = pms.load(saved)

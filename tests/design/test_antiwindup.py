@@ -68,14 +68,9 @@ def test_tracking_needs_the_outer_variant(model, paper_feedback):
     c = design_composite(model, FS, feedback_design=paper_feedback, anti_windup="tracking")
     assert isinstance(c.feedback, pms.StateSpaceFilter) and c.feedback.tracking is not None
     assert c.core.anti_windup
-    # the default: tracking outside, conditional integration inside (no gain on the filter)
-    default = design_composite(model, FS, feedback_design=paper_feedback)
-    np.testing.assert_array_equal(default.feedback.tracking, c.feedback.tracking)
-    inner = design_composite(model, FS, variant="inner", feedback_design=paper_feedback)
-    assert inner.core.anti_windup and not hasattr(inner.feedback, "tracking")
     # the filter itself is the same K: tracking changes only what happens while clipped
     x = np.random.default_rng(0).normal(size=300)
-    plain = design_composite(model, FS, feedback_design=paper_feedback, anti_windup="conditional")
+    plain = design_composite(model, FS, feedback_design=paper_feedback)
     f = plain.feedback.copy()
     f.reset()
     g = c.feedback.copy()
@@ -117,7 +112,7 @@ def test_reference_aware_k_does_not_lock_at_a_limit(paper_feedback):
         stage, FS, prefilter_hz=sc.prefilter_hz, reference_hz=600.0, harmonics=sc.harmonics
     )
     rms = {}
-    for aw in ("conditional", "tracking", False):
+    for aw in (True, "tracking", False):
         c = design_composite(
             stage,
             FS,
@@ -130,6 +125,6 @@ def test_reference_aware_k_does_not_lock_at_a_limit(paper_feedback):
         y, u = _loop_without_lead_in(stage, c, r, n)
         assert np.all((u >= stage.u_min) & (u <= stage.u_max))
         rms[aw] = float(np.sqrt(np.mean((r[:n] - y)[n // 2 :] ** 2)))
-    assert rms["conditional"] > 10.0, rms  # the lock this guards against (40.5 µm)
+    assert rms[True] > 10.0, rms  # the lock this guards against (40.5 µm)
     # tracked: within 10 % of no anti-windup at all, and at the level measured (0.026)
     assert rms["tracking"] < 0.035 and rms["tracking"] < 1.1 * rms[False], rms

@@ -67,8 +67,6 @@ class _StateSpace:
         self.C = self.C.reshape(-1)
         self.D = float(np.asarray(self.D).reshape(-1)[0])
         self.zi = np.zeros(self.A.shape[0])
-        tracking = getattr(f, "tracking", None)  # the anti-windup gain L, if any
-        self.L = None if tracking is None else np.asarray(tracking, dtype=float)
 
     def peek(self, u: float) -> float:
         return float(self.C @ self.zi + self.D * u)
@@ -77,15 +75,6 @@ class _StateSpace:
         y = self.peek(u)
         self.zi = self.A @ self.zi + self.B * u
         return y
-
-
-def _k_tf(f):
-    """A Rust feedback filter (SOS or state space) as a python-control discrete system."""
-    import control as ct
-
-    if hasattr(f, "sos"):
-        return ct.tf(*sg.sos2tf(f.sos), 1 / FS)
-    return ct.ss(f.A, np.reshape(f.B, (-1, 1)), np.reshape(f.C, (1, -1)), f.D, 1 / FS)
 
 
 def _lin(f):
@@ -99,10 +88,9 @@ def _reference_loop(bench, ctrl, r, noise):
     the controller takes r[k + preview] (held at the end); r_f = F r and
     v = (Ĝ⁻¹F) r run in parallel on it; it sees y[k] + n[k], y[k] = C x[k] of the ZOH plant;
     u[k] = sat(Γ̂⁻¹(v + R e) + K e) (outer) or sat(Γ̂⁻¹(v + K e + R e)) (inner), R the inner
-    feedback if any; while u is clipped the outer K (with a tracking gain, the default) moves
-    by L (u − raw), and R's (or the inner K's) state update is kept while u (or Γ̂⁻¹'s output)
-    is saturated only if it does not drive its output further into the limit (conditional
-    integration); then the plant steps with Γ(clamp u[k]).
+    feedback if any; K's (R's) state update is kept while u (or, for R and the inner K,
+    Γ̂⁻¹'s output) is saturated only if it does not drive its output further into the limit
+    (conditional integration); then the plant steps with Γ(clamp u[k]).
     """
     hyst = bench.hysteresis.copy()
     hyst.reset()
@@ -139,9 +127,6 @@ def _reference_loop(bench, ctrl, r, noise):
         if K is not None:
             if ctrl.variant == "inner" and Gi is not None:
                 _hold(K, e, fb, raw >= min(top, hi_hi), raw <= max(bottom, hi_lo))
-            elif getattr(K, "L", None) is not None and (raw >= top or raw <= bottom):
-                K.step(e)  # tracking: the state follows the applied u
-                K.zi = K.zi + K.L * (min(max(raw, bottom), top) - raw)
             else:
                 _hold(K, e, fb, raw >= top, raw <= bottom)
         if R is not None:
@@ -336,7 +321,8 @@ def test_discrete_loop_radius_matches_python_control(model):
     ctrl = design_composite(model, FS, feedforward=False, feedback="pid_notch")
     Ap, Bp, Cp, Dp = model.zoh_matrices(FS)
     G = ct.ss(Ap, Bp, Cp, Dp, 1 / FS)
-    Kd = _k_tf(ctrl.feedback)
+    num, den = sg.sos2tf(ctrl.feedback.sos)
+    Kd = ct.tf(num, den, 1 / FS)
     k_lo, k_hi = ctrl.sector()
     for k in (k_lo, 0.5 * (k_lo + k_hi), k_hi, 4 * k_hi):
         ref = np.max(np.abs(ct.poles(ct.feedback(k * G * Kd, 1))))
@@ -406,8 +392,7 @@ def test_outer_variant_keeps_k_in_volts_and_runs_the_tones_inside(
     c = outer_tones
     assert c.variant == "outer" and not c.core.inner
     # K as it runs is the plain synthesised K, the same filter as without tones
-    for m in ("A", "B", "C", "D", "tracking"):
-        np.testing.assert_array_equal(getattr(c.feedback, m), getattr(composite.feedback, m))
+    np.testing.assert_array_equal(c.feedback.sos, composite.feedback.sos)
     assert composite.inner_feedback is None and composite.core.inner_feedback is None
     # R = k_h · (the resonant terms), in µm/µm, with a pole pair on each tone (sampled)
     R = c.core.inner_feedback
@@ -438,7 +423,8 @@ def test_sector_check_covers_the_combined_loop(outer_tones, model):
     c = outer_tones
     Ap, Bp, Cp, Dp = model.zoh_matrices(FS)
     G = ct.ss(Ap, Bp, Cp, Dp, 1 / FS)
-    Kd = _k_tf(c.feedback)
+    num, den = sg.sos2tf(c.feedback.sos)
+    Kd = ct.tf(num, den, 1 / FS)
     R = c.inner_feedback
     Rd = ct.ss(R.A, np.reshape(R.B, (-1, 1)), np.reshape(R.C, (1, -1)), R.D, 1 / FS)
     k_lo, k_hi = c.sector()

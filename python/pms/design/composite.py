@@ -226,15 +226,10 @@ def design_composite(
         they are part of K; in the outer they run as the inner feedback R into Γ̂⁻¹'s target
         while K stays in volts (module doc).
 
-    anti_windup: True (default): "tracking" in the outer variant, "conditional" in the inner.
-        "tracking": observer-form anti-windup (outer variant only; K runs in state space with
-        a Riccati tracking gain, :mod:`pms.design.antiwindup`), which keeps an oscillating
-        reference-aware K from locking at a limit (conditional integration froze one
-        mid-swing: 40.5 µm RMS against 0.026 tracked, tests/design/test_antiwindup.py);
-        "conditional": conditional integration of K while u is clipped (any K, either
-        variant; the inner variant's K is in µm and cannot be tracked against volts); the
-        inner feedback R (the tone terms of the outer variant) is always held conditionally.
-        False: none.
+    anti_windup: True / "conditional": conditional integration of K while u is clipped (any
+        K, either variant); "tracking": observer-form anti-windup (outer variant; K runs in
+        state space with a Riccati tracking gain, :mod:`pms.design.antiwindup`), which keeps an
+        oscillating reference-aware K from locking at a limit; False: none.
 
     Every feedback, H∞ or PID, is discretised the same way: prewarped Tustin
     (``pms.synthesis.to_discrete``) at the reference frequency, or at the loop crossover.
@@ -265,8 +260,6 @@ def design_composite(
         raise InvalidArgument(
             "anti_windup='tracking' needs variant='outer' (K's output and the clip both in volts)"
         )
-    if anti_windup is True:
-        anti_windup = "tracking" if variant == "outer" else "conditional"
     if tones and feedback is None:
         raise InvalidArgument(
             "reject_tones_hz needs a feedback path (feedback='hinf' or 'pid_notch')"
