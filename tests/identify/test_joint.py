@@ -204,6 +204,30 @@ def test_held_out_seed_113_keeps_its_three_creep_pairs():
     assert r["ok"], r
 
 
+@pytest.mark.slow
+def test_held_out_seed_101_as_reproduce_records_it():
+    """Held-out seed 101 identified as ``pms reproduce`` records it (fresh noise per
+    experiment, seeds 1001, 1002, ...): the 5-pair creep fit's slow part overflowed on the
+    held-out record and the check's least squares raised LinAlgError ("SVD did not converge")
+    out of identify. Now that order is skipped like any failed fit, and every target holds."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benches"))
+    import bench_identify
+
+    b = benches.draw(101)
+    calls = [0]
+
+    def run(u):
+        calls[0] += 1
+        return b.simulate(u, FS, noise=True, seed=1000 + calls[0])
+
+    ident = identify(run, FS, u_min=b.u_min, u_max=b.u_max)
+    r = bench_identify.score(b, ident)
+    assert r["ok"], r
+
+
 def test_one_member_fast_delay_mode_and_error_account():
     """delay_2_mode (named member; one alternation to stay fast): the delay and
     the extra mode are found, nothing raises, and the account is there."""

@@ -178,6 +178,8 @@ def test_cli_reproduce_parser():
     reproduce_cli.add_parser(sub)
     args = parser.parse_args(["reproduce", "--out", "x", "--method", "mixsyn", "--nominal"])
     assert args.out == "x" and args.method == "mixsyn" and args.nominal
+    assert not args.model_error
+    assert parser.parse_args(["reproduce", "--model-error"]).model_error
 
 
 def test_cli_reproduce_runs(tmp_path, capsys):

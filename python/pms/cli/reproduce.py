@@ -58,6 +58,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="skip the learning-control rows (20 ILC trials per scenario and a raster)",
     )
+    p.add_argument(
+        "--model-error",
+        action="store_true",
+        help="design every H∞ feedback against the identification's own error bound W_m too "
+        "(the µ-structure gets a model-error block; a few minutes per design)",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument(
         "--jobs",
@@ -92,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
             progress=progress,
             jobs=args.jobs,
             learning=not args.no_learning,
+            model_error=args.model_error,
         )
     except ValueError as exc:  # pms.errors derive from ValueError (identification included)
         print(f"pms reproduce: error: {type(exc).__name__}: {exc}", file=sys.stderr)

@@ -229,7 +229,10 @@ def design_composite(
     anti_windup: True / "conditional": conditional integration of K while u is clipped (any
         K, either variant); "tracking": observer-form anti-windup (outer variant; K runs in
         state space with a Riccati tracking gain, :mod:`pms.design.antiwindup`), which keeps an
-        oscillating reference-aware K from locking at a limit; False: none.
+        oscillating reference-aware K from locking at a limit (conditional integration froze
+        one mid-swing: 40.5 µm RMS against 0.026 tracked, tests/design/test_antiwindup.py).
+        Not the default: on held-out seed 100 (mixsyn 600 Hz K with tone terms, outer loop)
+        it scored 0.40 µm RMS(r − y) against 0.13 with conditional integration. False: none.
 
     Every feedback, H∞ or PID, is discretised the same way: prewarped Tustin
     (``pms.synthesis.to_discrete``) at the reference frequency, or at the loop crossover.

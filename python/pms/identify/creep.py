@@ -321,7 +321,19 @@ def creep(
             [np.bincount(kb, weights=col, minlength=bins)[ok] / cnt[ok] for col in M.T]
         )
         yvb = np.bincount(kb, weights=yv, minlength=bins)[ok] / cnt[ok]
-        hv, *_ = np.linalg.lstsq(Mb, yvb, rcond=None)
+        # a fit whose slow part overflows on the held-out record (a pole run off): no check,
+        # so this order is skipped by the pair search, not a LAPACK error out of identify
+        # (held-out seed 101 with reproduce's noise seeds: "SVD did not converge")
+        if not (np.all(np.isfinite(Mb)) and np.all(np.isfinite(yvb))):
+            raise IdentificationError(
+                f"creep: the held-out check of the {pairs}-pair fit is not finite"
+            )
+        try:
+            hv, *_ = np.linalg.lstsq(Mb, yvb, rcond=None)
+        except np.linalg.LinAlgError as err:
+            raise IdentificationError(
+                f"creep: the held-out check of the {pairs}-pair fit failed ({err})"
+            ) from err
         scale = max(abs(hv).max(), 1e-300)
         val = float(np.sqrt(np.mean((Mb @ hv - yvb) ** 2)) / scale)
         if sigma is not None:
