@@ -47,7 +47,9 @@ def test_paper_bench_targets(paper_bench):
     assert _rms(rep, "sine600", "composite_ref") <= 0.008  # target 0.05; achieved 0.004
     assert _rms(rep, "square20", "composite") <= 0.03  # target 0.10; achieved 0.021
     assert _rms(rep, "square20", "feedforward") <= 0.012  # achieved 0.008
-    assert _rms(rep, "sine600", "feedforward") <= 0.006  # achieved 0.003
+    # achieved 0.009; 0.003 before closed_loop's lead-in, whose start went rail to rail and
+    # wiped the Preisach memories of Γ and Γ̂ alike (the smooth start leaves their mismatch)
+    assert _rms(rep, "sine600", "feedforward") <= 0.012
     # the reference-aware composites beat feedback alone; the inner one is at the noise floor
     c = _rms(rep, "sine600", "composite_ref")
     assert c < _rms(rep, "sine600", "feedback")
