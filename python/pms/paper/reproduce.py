@@ -275,14 +275,18 @@ def reproduce(
         n_run = round(sc.duration_s * duration_scale * fs)
         r = sc.reference(fs, (n_run + REFERENCE_TAIL) / fs)
         common = {"prefilter_hz": corner, "feedforward_design": feedforward}
+        # the model-error designs' 7-8-state K with a lightly damped mode at the reference can
+        # lock at a limit under conditional integration (tests/design/test_antiwindup.py): the
+        # paper's outer loop tracks their state instead (pms.design.antiwindup)
+        outer_aw = "tracking" if "model_error" in syn_opts else True
         for name in CONTROLLERS:
             try:
-                ctrl = _make_controller(name, model, fs, sc, common, hinf, pid, tones)
+                ctrl = _make_controller(name, model, fs, sc, common, hinf, pid, tones, outer_aw)
             except DesignInfeasible as exc:
                 if not tones or not name.startswith("composite"):
                     raise
                 say(f"  note: {name} without tone rejection ({exc})")
-                ctrl = _make_controller(name, model, fs, sc, common, hinf, pid, ())
+                ctrl = _make_controller(name, model, fs, sc, common, hinf, pid, (), outer_aw)
             say(f"running {sc.name} with {name} ...")
             if ctrl.preview > REFERENCE_TAIL:
                 raise ValueError(f"preview {ctrl.preview} exceeds the reference tail")
@@ -383,9 +387,10 @@ def _make_controller(
     hinf: Callable[[float | None], Any],
     pid: Any,
     tones: tuple[float, ...] = (),
+    outer_anti_windup: bool | str = True,
 ) -> CompositeDesign:
     """The controller ``name`` of the comparison, from the shared designs; the composites
-    reject ``tones`` (Hz).
+    reject ``tones`` (Hz); the paper's outer composites run ``outer_anti_windup``.
 
     Only the composites: a resonant term's cancelling signal must reach y through Γ̂⁻¹, which
     undoes Γ's local slope. Added as a voltage after Γ̂⁻¹ it meets that slope, which the scan
@@ -406,7 +411,9 @@ def _make_controller(
             model, fs, feedforward=False, feedback="pid_notch", feedback_design=pid, **common
         )
     elif name == "composite":
-        ctrl = design_composite(model, fs, feedback_design=hinf(None), **common)
+        ctrl = design_composite(
+            model, fs, feedback_design=hinf(None), anti_windup=outer_anti_windup, **common
+        )
     elif name == "composite_inner":
         ctrl = design_composite(model, fs, variant="inner", feedback_design=hinf(None), **common)
     elif name == "composite_ref":
@@ -415,6 +422,7 @@ def _make_controller(
             fs,
             reference_hz=sc.reference_hz,
             feedback_design=hinf(sc.reference_hz),
+            anti_windup=outer_anti_windup,
             **common,
         )
     elif name == "composite_inner_ref":
