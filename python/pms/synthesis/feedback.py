@@ -41,28 +41,18 @@ __all__ = ["ROBUST_DESIGNS", "FeedbackDesign", "design_feedback", "robust_design
 #: ``DESIGNS``; on the identified paper bench with its own W_m, ``model_error_base="model"``:
 #: proof µ 0.85 / 0.79 / 0.90), by reference frequency (None: the paper's weights). Every one
 #: uses w1 = ``paper_w1_rolloff(100)`` and the polish on the true three-block structure.
+_ROBUST_COMMON: dict = {"structure_polish": True, "synthesis_creep": (True, False)}
+#: the reference-aware designs add a resonant term to w1 and iterate D-K on order-2 D-scales
+_ROBUST_REFERENCE: dict = {
+    **_ROBUST_COMMON,
+    "d_orders": (2,),
+    "max_iter": 10,
+    "dk_options": {"patience": 3},
+}
 ROBUST_DESIGNS: dict = {
-    None: {"order": 4, "structure_polish": True, "synthesis_creep": (True, False)},
-    20.0: {
-        "reference_gain": 25.0,
-        "reference_zeta": 0.002,
-        "order": 7,
-        "structure_polish": True,
-        "synthesis_creep": (True, False),
-        "d_orders": (2,),
-        "max_iter": 10,
-        "dk_options": {"patience": 3},
-    },
-    600.0: {
-        "reference_gain": 20.0,
-        "reference_zeta": 0.001,
-        "order": 8,
-        "structure_polish": True,
-        "synthesis_creep": (True, False),
-        "d_orders": (2,),
-        "max_iter": 10,
-        "dk_options": {"patience": 3},
-    },
+    None: {"order": 4, **_ROBUST_COMMON},
+    20.0: {"reference_gain": 25.0, "reference_zeta": 0.002, "order": 7, **_ROBUST_REFERENCE},
+    600.0: {"reference_gain": 20.0, "reference_zeta": 0.001, "order": 8, **_ROBUST_REFERENCE},
 }
 
 
