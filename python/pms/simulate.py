@@ -115,7 +115,9 @@ def simulate_closed_loop(
     the measurement the controller sees; y is the true displacement. A bench with an output
     disturbance (``bench.disturbance_signal(n, fs)``, e.g. a ``pms.benches.Bench``) has it in
     both the measurement and y.
-    A reference outside the controller's travel is clamped to it with a warning.
+    A reference outside the controller's travel is clamped to it with a warning; the stage's
+    rest position y = 0 counts as inside (a reference that leaves rest below Γ̂'s lower edge is
+    not clamped into a step at k = 0, which Ĝ⁻¹F would turn into a rail-to-rail start).
     """
     fs = check_fs(fs)
     if abs(fs - controller.fs) > 1e-9 * controller.fs:
@@ -127,6 +129,9 @@ def simulate_closed_loop(
         bad = int(np.count_nonzero(~np.isfinite(r)))
         raise ValueError(f"reference contains {bad} NaN/inf samples")
     lo, hi = controller.travel
+    # the stage starts from rest at y = 0, which is reachable as a target whatever Γ̂'s lower
+    # edge: a reference leaving rest is not clamped into a step at k = 0
+    lo = min(lo, 0.0)
     if r.min() < lo or r.max() > hi:
         warnings.warn(
             f"reference [{r.min():.3g}, {r.max():.3g}] µm leaves the travel "

@@ -95,10 +95,18 @@ def _loop_without_lead_in(stage, ctrl, r, n, seed=0):
     return y, u
 
 
+def _raised_cosine_lead_in(t):
+    """The sine scenario's first lead-in (offset along a raised cosine in 10 ms, then the sine
+    faded in over 10 ms): its jumps in r'' through Ĝ⁻¹F saturate u, a start that saturates."""
+    rc = lambda t0, t1: 0.5 - 0.5 * np.cos(np.pi * np.clip((t - t0) / (t1 - t0), 0.0, 1.0))  # noqa: E731
+    return 40.0 * rc(0.0, 0.010) + 10.0 * rc(0.010, 0.020) * np.sin(2 * np.pi * 600.0 * t)
+
+
 def test_reference_aware_k_does_not_lock_at_a_limit(paper_feedback):
     """The 8-state 600 Hz D-K design (identified W_m) of paper_like, in the paper's outer loop.
 
-    Started without a lead-in, u goes rail to rail in the first millisecond. Conditional
+    Started without a lead-in on the scenario's first (raised-cosine) start, u goes rail to
+    rail in the first millisecond. Conditional
     integration froze the K's 600 Hz mode mid-swing and the loop locked at 120 V (40.5 µm RMS,
     measured); tracked, it settles as without anti-windup (0.026 µm measured).
     """
@@ -107,7 +115,7 @@ def test_reference_aware_k_does_not_lock_at_a_limit(paper_feedback):
     stage = benches.named()["paper_like"].stage
     sc = SCENARIOS["sine600"]
     n = round(sc.duration_s * FS)
-    r = np.clip(sc.reference(FS, (n + 256) / FS), *travel(stage.hysteresis))
+    r = np.clip(_raised_cosine_lead_in(np.arange(n + 256) / FS), *travel(stage.hysteresis))
     ffd = design_feedforward(
         stage, FS, prefilter_hz=sc.prefilter_hz, reference_hz=600.0, harmonics=sc.harmonics
     )

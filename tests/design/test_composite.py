@@ -289,7 +289,7 @@ def test_reference_outside_travel_is_clamped_with_warning(composite, bench):
     with pytest.warns(RuntimeWarning, match="clamped"):
         res = simulate_closed_loop(bench, composite, r, FS)
     assert np.all(np.isfinite(res.y)) and np.all(np.isfinite(res.u))
-    assert res.r.max() <= hi and res.r.min() >= lo
+    assert res.r.max() <= hi and res.r.min() >= min(lo, 0.0)  # rest (y = 0) stays a target
     assert np.all((res.u >= bench.u_min) & (res.u <= bench.u_max))
 
 

@@ -147,7 +147,7 @@ def test_without_correction_f_costs_the_sine(paper):
 
 def test_exact_sine_keeps_u_in_range_once_started(paper):
     """On the paper bench the feed-forward's u for the 600 Hz sine stays inside the amplifier
-    range over the whole run after the first 1.5 ms (the start at the bottom of the travel)."""
+    range over the whole run once r is 1 µm off the bottom of the travel (it starts at rest there)."""
     from pms.design.composite import design_composite
     from pms.paper.scenarios import REFERENCE_TAIL, SCENARIOS, default_bench
 
@@ -156,7 +156,9 @@ def test_exact_sine_keeps_u_in_range_once_started(paper):
     ctrl = design_composite(paper, fs, reference_hz=600.0, feedback=None)
     r = sc.reference(fs, (2000 + REFERENCE_TAIL) / fs)
     res = pms.simulate_closed_loop(default_bench(), ctrl, r, fs).head(2000)
-    u = res.u[30:]
+    # r leaves rest at the bottom of the travel, where Γ̂⁻¹ asks u_min; from 1 µm up u keeps
+    # 5 V off both limits (measured [−10.9, 81.3] V)
+    u = res.u[int(np.argmax(res.r > 1.0)) :]
     assert paper.u_min + 5 < u.min() and u.max() < paper.u_max - 5
     # F r as the loop ran it (preview included) is r itself over the settled half: F costs the
     # sine nothing (what is left of r − y is model error, here the nominal model's)

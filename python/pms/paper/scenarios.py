@@ -4,10 +4,11 @@ Scenarios (reference r in µm; scored over the settled second half of the run, w
 LVDT noise on the measurement):
 
 - ``square20``: a 20 Hz square between 20 and 60 µm (through F), starting on the low level;
-- ``sine600``: a 600 Hz sine of 10 µm amplitude about 40 µm. The run starts with a smooth
-  lead-in (the offset rises to 40 µm along a raised cosine in 10 ms, then the sine fades in
-  over 10 ms) so that the start-up does not ask the amplifier for a 40 µm step through a
-  900 Hz pre-filter; the scored second half is the pure sine.
+- ``sine600``: a 600 Hz sine of 10 µm amplitude about 40 µm. The run starts from rest with a
+  smooth lead-in (the offset rises to 40 µm along a Gaussian edge in 12 ms, then the sine
+  fades in along another in 12 ms, :func:`smooth_edge`) so that the start-up asks the
+  feed-forward for nothing above ~2 kHz, where its inverse has gains of 10⁴ and more; the
+  scored second half is the pure sine.
 
 The bench is not the design model: ``default_bench()`` is the paper's plant with a few per cent
 moved on every part (documented there) and its own noise seed. A new scenario is one entry of
@@ -23,6 +24,7 @@ from functools import partial
 from typing import Any
 
 import numpy as np
+from scipy.special import ndtr
 
 from pms.hysteresis import Preisach
 from pms.plant import PMSModel
@@ -58,10 +60,24 @@ CONTROLLERS = (
 )
 
 
-def _raised_cosine(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
-    """0 before t0, 1 after t1, a half cosine in between (C¹-smooth)."""
-    x = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
-    return 0.5 - 0.5 * np.cos(np.pi * x)
+#: Width σ (s) of the Gaussian edges of the sine's lead-in (each takes 12 σ = 12 ms).
+LEAD_IN_SIGMA_S = 1.0e-3
+
+
+def smooth_edge(t: np.ndarray, t0: float, sigma: float = LEAD_IN_SIGMA_S) -> np.ndarray:
+    """0 before t0, 1 after t0 + 12 σ: a Gaussian CDF centred at t0 + 6 σ, shifted and scaled
+    so that it leaves 0 exactly at t0 (the 10⁻⁹ it lacks there is scaled back in).
+
+    Band-limited, unlike a raised cosine or a polynomial step: its spectrum falls as
+    exp(−(2π f σ)²/2): 3·10⁻⁹ at 1 kHz, 10⁻⁴⁹ at 2.4 kHz. It matters because the sine's feed-forward
+    Ĝ⁻¹F must be exact at f_ref and three harmonics on stages of relative degree up to 9 (two
+    extra modes): its gain between the harmonics reaches 10⁴–10⁵ V/µm-equivalent, so the
+    raised cosine's jump in r'' drove u rail to rail for the first milliseconds (held-out
+    seed 100: v ~ 1.8·10⁴ µm-equivalent at the first samples), and the tone terms rang into the
+    scored window from that."""
+    lo = ndtr(-6.0)
+    x = (ndtr((np.asarray(t, dtype=float) - t0 - 6.0 * sigma) / sigma) - lo) / (1.0 - lo)
+    return np.clip(x, 0.0, 1.0)
 
 
 def square_wave(t: np.ndarray, f_hz: float, low: float, high: float) -> np.ndarray:
@@ -71,10 +87,11 @@ def square_wave(t: np.ndarray, f_hz: float, low: float, high: float) -> np.ndarr
 
 
 def sine_with_lead_in(t: np.ndarray, f_hz: float, amplitude: float, offset: float) -> np.ndarray:
-    """A sine about ``offset`` (µm) reached smoothly: the offset rises along a raised cosine in
-    10 ms, then the sine fades in over 10 ms, so the start-up asks for no step."""
-    rise = offset * _raised_cosine(t, 0.0, 0.010)
-    fade = _raised_cosine(t, 0.010, 0.020)
+    """A sine about ``offset`` (µm) reached smoothly from rest (r = 0 at t = 0): the offset rises
+    along a Gaussian edge in 12 ms, then the sine fades in along another in 12 ms
+    (:func:`smooth_edge`), so the start-up asks for no content above ~2 kHz."""
+    rise = offset * smooth_edge(t, 0.0)
+    fade = smooth_edge(t, 12 * LEAD_IN_SIGMA_S)
     return rise + amplitude * fade * np.sin(2 * np.pi * f_hz * t)
 
 
@@ -158,7 +175,7 @@ SCENARIOS: dict[str, Scenario] = {
         prefilter_hz=None,
         amplitude_um=10.0,
         description=(
-            "600 Hz sine, 10 µm about 40 µm (smooth 20 ms lead-in), F exact at 600 Hz and its "
+            "600 Hz sine, 10 µm about 40 µm (smooth 24 ms lead-in from rest), F exact at 600 Hz and its "
             "first three harmonics"
         ),
         signal=partial(sine_with_lead_in, f_hz=600.0, amplitude=10.0, offset=40.0),
