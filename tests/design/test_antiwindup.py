@@ -98,7 +98,7 @@ def _loop_without_lead_in(stage, ctrl, r, n, seed=0):
 def _raised_cosine_lead_in(t):
     """The sine scenario's first lead-in (offset along a raised cosine in 10 ms, then the sine
     faded in over 10 ms): its jumps in r'' through Ĝ⁻¹F saturate u, a start that saturates."""
-    rc = lambda t0, t1: 0.5 - 0.5 * np.cos(np.pi * np.clip((t - t0) / (t1 - t0), 0.0, 1.0))  # noqa: E731
+    rc = lambda t0, t1: 0.5 - 0.5 * np.cos(np.pi * np.clip((t - t0) / (t1 - t0), 0.0, 1.0))
     return 40.0 * rc(0.0, 0.010) + 10.0 * rc(0.010, 0.020) * np.sin(2 * np.pi * 600.0 * t)
 
 
