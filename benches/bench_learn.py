@@ -20,7 +20,7 @@ trial no trial more than 10 % above the best so far; u range over the validation
 last at least 0.5 s (``learning_rows``' ``min_duration_s``: the sine's and the raster's
 references continued). Repetitive control (sine600, N = 100 samples = three 600 Hz periods,
 ``design_repetitive``'s defaults: guard 3, command-gain cap 30), on the same tone-rejecting
-design the ILC learns on: RMS of r − y (true) per 600 Hz period over 40 periods after the 20 ms
+design the ILC learns on: RMS of r − y (true) per 600 Hz period over 40 periods after the 24 ms
 lead-in, in the Rust loop; ``trips`` = guard trips. Also the mean over 31-40 without the periods
 an output step touches (its own and the 5 after) and with the table held at 0 (what the
 feedback alone leaves there: the tones its resonant terms have not converged on yet, the step's
@@ -39,8 +39,9 @@ import pms
 from pms import identify, synthesis
 from pms.design.composite import design_composite
 from pms.design.feedforward import design_feedforward
+from pms.learn import command_limits
 from pms.paper.learning import learning_rows
-from pms.paper.scenarios import SCENARIOS, default_bench, sine_with_lead_in
+from pms.paper.scenarios import LEAD_IN_SIGMA_S, SCENARIOS, default_bench, sine_with_lead_in
 from pms.repetitive import design_repetitive, simulate_repetitive
 
 FS = 20000.0
@@ -98,6 +99,9 @@ def identified(name: str, bench, cache: Path | None):
     return out
 
 
+N_LEAD = round(
+    24 * LEAD_IN_SIGMA_S * FS
+)  # the sine's lead-in from rest: 12 ms rise + 12 ms fade-in
 LATE_ON = 5000  # 0.25 s: the loop settled (the ILC scores the second half of 0.5 s trials)
 STEP_PERIODS = 6  # the period an output step falls in and the 5 after it (10 ms)
 
@@ -114,10 +118,10 @@ def step_periods(bench, n_lead: int, periods: int) -> set[int]:
 
 def run_rc(design, bench, model, w_m, seed, periods=40, **kw):
     """RC on ``design`` as it is (resonant tone terms included): RMS per 600 Hz period of the
-    learning run (switched on after the 20 ms lead-in), of the same loop with the table held at
+    learning run (switched on after the 24 ms lead-in), of the same loop with the table held at
     zero (the feedback alone) and of the learning switched on at LATE_ON, the loop settled (the
     output step long past: not the issue's measure, the table's own level)."""
-    n_lead = 400  # the 20 ms lead-in
+    n_lead = N_LEAD
     rc = design_repetitive(
         design, 100, harmonic_hz=600.0, model=model, model_error=w_m, rho_max=0.9, **kw
     )
@@ -127,14 +131,27 @@ def run_rc(design, bench, model, w_m, seed, periods=40, **kw):
     late = rc.copy()  # switched on once the loop has settled (below)
     out = []
     for ctl, lead_in in ((rc, n_lead), (off, n_lead), (late, LATE_ON)):
-        m = lead_in + int(np.ceil(periods * FS / 600.0)) + TAIL
-        r = np.clip(sine_with_lead_in(np.arange(m) / FS, 600.0, 10.0, 40.0), *design.travel)
+        k0 = int(np.ceil(lead_in / (FS / 600)))  # the first whole period after the lead-in
+        m = int(np.ceil((k0 + periods) * FS / 600.0)) + TAIL
+        # rest counts as inside the travel (as in simulate_closed_loop): a clip to Γ̂'s lower
+        # edge would step the command at k = 0, a rail-to-rail start through Ĝ⁻¹F
+        r = np.clip(
+            sine_with_lead_in(np.arange(m) / FS, 600.0, 10.0, 40.0), *command_limits(design)
+        )
         res = simulate_repetitive(bench, design, ctl, r, seed=seed, learn_from=lead_in)
-        k0 = int(np.ceil(lead_in / (FS / 600)))
         per = res.rms_per_period(1 / 600.0, n=m - TAIL)[k0 : k0 + periods]
-        out.append((per, float(res.u.min()), float(res.u.max())))
-    (per, ulo, uhi), (per_off, _, _), (per_late, _, _) = out
-    return per, per_off, per_late, step_periods(bench, n_lead, periods), rc, ulo, uhi
+        u = res.u[: m - TAIL]
+        a, b = round(k0 * FS / 600), round((k0 + periods) * FS / 600)
+        at = np.flatnonzero((u <= design.u_min + 1e-9) | (u >= design.u_max - 1e-9))
+        out.append((per, (float(u[a:b].min()), float(u[a:b].max())), at))
+    (per, u_scored, at), (per_off, _, _), (per_late, _, _) = out
+    return per, per_off, per_late, step_periods(bench, n_lead, periods), rc, u_scored, at
+
+
+def lim(row) -> str:
+    """Samples of the run with u on a limit, and until when (ms)."""
+    n = row["u_at_limit_samples"]
+    return f"{n}<{1e3 * row['u_at_limit_until_s']:.1f}ms" if n else "0"
 
 
 def spread(row) -> str:
@@ -157,7 +174,7 @@ def main() -> None:
         a.cache.mkdir(parents=True, exist_ok=True)
     print(
         f"{'bench':<20} {'scenario':<9} {'tgt':>3} {'trial 1':>7} {'valid':>7} {'mono':<5} "
-        f"{'u range':<13} {'cpu s':>5} {'rerun min-max':>13}  RMS per trial (µm, measured)"
+        f"{'u settled':<13} {'at lim':>10} {'cpu s':>5} {'rerun min-max':>13}  RMS per trial (µm, measured)"
     )
     rc_rows = []
     for i, name in enumerate(a.benches):
@@ -179,8 +196,8 @@ def main() -> None:
             print(
                 f"{name:<20} {r['scenario']:<9} {r['target']:>3} {r['first_true_rms_um']:7.4f} "
                 f"{r['validated_rms_um']:7.4f} {r['monotone']!s:<5} "
-                f"[{r['u_min_V']:5.1f},{r['u_max_V']:5.1f}] {r['cpu_s']:5.1f} {spread(r):>13}  "
-                + " ".join(f"{x:.3f}" for x in r["rms_um"])
+                f"[{r['u_min_V']:5.1f},{r['u_max_V']:5.1f}] {lim(r):>10} {r['cpu_s']:5.1f} "
+                f"{spread(r):>13}  " + " ".join(f"{x:.3f}" for x in r["rms_um"])
             )
         if not a.no_rc:
             try:
@@ -199,13 +216,14 @@ def main() -> None:
             f"{'bench':<20} {'lead':>4} {'p1':>7} {'p10':>7} {'p20':>7} {'p40':>7} "
             f"{'mean 31-40':>10} {'w/o step':>8} {'table off':>9} {'on at 0.25s':>11} {'step in':>8} "
             f"{'trips':>5}"
-            "  u range"
+            "  u periods 1-40  at limit"
         )
         for name, *row in rc_rows:
             if row[0] is None:
                 print(f"{name:<20} not designed: {row[1]}")
                 continue
-            per, per_off, per_late, touched, rc, ulo, uhi = row
+            per, per_off, per_late, touched, rc, (ulo, uhi), at = row
+            at_s = f"{at.size}<{1e3 * (at[-1] + 1) / FS:.1f}ms" if at.size else "0"
             pick = [per[j] for j in (0, 9, 19, len(per) - 1)]
             keep = [j for j in range(30, 40) if j not in touched]
             free = f"{np.mean(per[keep]):8.4f}" if keep else f"{'-':>8}"
@@ -215,7 +233,7 @@ def main() -> None:
                 + " ".join(f"{x:7.4f}" for x in pick)
                 + f" {np.mean(per[30:40]):10.4f} {free} {np.mean(per_off[30:40]):9.4f}"
                 + f" {np.mean(per_late[30:40]):11.4f} {at:>8}"
-                + f" {rc.trips:5d}  [{ulo:5.1f},{uhi:5.1f}]"
+                + f" {rc.trips:5d}  [{ulo:5.1f},{uhi:5.1f}]  {at_s}"
             )
 
 

@@ -144,6 +144,26 @@ def test_command_stays_in_the_travel(design600, r600):
         assert cmd.min() >= lo and cmd.max() <= hi
 
 
+def test_command_leaves_rest_below_the_lower_edge(design600, r600):
+    """Rest (0 µm) counts as inside the travel, as simulate_closed_loop counts it: a reference
+    leaving rest below an identified lower edge (a few nm) is not clipped into a step at k = 0
+    (through the sine's exact Ĝ⁻¹F, a rail-to-rail start)."""
+    import dataclasses
+
+    from pms.learn import command_limits
+
+    d = dataclasses.replace(design600, travel=(0.005, 80.0))
+    assert command_limits(d) == (0.0, 80.0)
+    assert command_limits(dataclasses.replace(design600, travel=(-1.0, 80.0))) == (-1.0, 80.0)
+    il = IterativeLearning(d, r600, period=100, harmonic_hz=600.0)
+    assert il.command[0] == 0.0 and np.array_equal(il.command, r600)
+    for _ in range(3):
+        il.update(np.zeros(r600.size))
+        assert il.command.min() >= 0.0 and il.command.max() <= 80.0
+    with pytest.raises(InvalidArgument, match="leaves the travel"):
+        IterativeLearning(d, r600 - 0.01)
+
+
 def test_closed_loop_trial_fresh_noise(design600, r600):
     bench = default_bench()
     trial = pms.closed_loop_trial(bench, design600, seed=3)

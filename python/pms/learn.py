@@ -89,7 +89,8 @@ frequency, 1 at ``model_error_hz`` (default 1 kHz: two samples of delay at 20 kH
 differ by 0.6 there, and further modes sit at 1.5–5 kHz), 2 at high frequency. Pass the
 identification's W_m (a control.TransferFunction, stable, minimum-phase) instead when it exists.
 
-The command is clipped to the design's travel (r + c inside it), and the composite saturates u,
+The command is clipped to the design's travel (r + c inside it; rest, y = 0, counts as inside:
+:func:`command_limits`), and the composite saturates u,
 so u stays in [u_min, u_max]. Bad input raises :class:`pms.errors.InvalidArgument` naming what
 is wrong, before any state changes.
 """
@@ -111,6 +112,7 @@ __all__ = [
     "LearningFilter",
     "LearningResult",
     "closed_loop_trial",
+    "command_limits",
     "default_model_error",
     "learn",
     "learning_filter",
@@ -454,6 +456,18 @@ def _running_mean(x: np.ndarray, w: int) -> np.ndarray:
 # --------------------------------------------------------------------------- the learner
 
 
+def command_limits(design: Any) -> tuple[float, float]:
+    """The range a learned command r + c is clipped to: the design's travel with the stage's
+    rest position y = 0 counted as inside, as :func:`pms.simulate_closed_loop` counts it.
+
+    A reference that leaves rest (the sine's lead-in from 0 µm) lies below an identified
+    travel starting at a few nm; clipped to that edge it steps at k = 0, and the sine's exact
+    F turns the step into a rail-to-rail start (|Ĝ⁻¹F| reaches 10⁴–10⁵ between the harmonics
+    on stages with two extra modes)."""
+    lo, hi = (float(v) for v in design.travel)
+    return min(lo, 0.0), hi
+
+
 def _signal(x: Any, name: str, n: int | None = None) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=float)
@@ -515,7 +529,7 @@ class IterativeLearning:
         self.scored = slice(n // 2, n) if scored is None else scored
         if not isinstance(self.scored, slice) or self.r[self.scored].size == 0:
             raise InvalidArgument(f"scored must be a non-empty slice of r, got {scored!r}")
-        lo, hi = (float(v) for v in design.travel)
+        lo, hi = command_limits(design)
         self.travel = (lo, hi)
         if self.target.min() < lo or self.target.max() > hi:
             raise InvalidArgument(
@@ -589,7 +603,7 @@ class IterativeLearning:
 
     @property
     def command(self) -> np.ndarray:
-        """The next command r + correction (inside the travel)."""
+        """The next command r + correction (inside the travel, rest included)."""
         return np.clip(self.r + self.correction, *self.travel)
 
     def gain_at(self, j: int) -> float:

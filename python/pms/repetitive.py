@@ -232,7 +232,7 @@ def simulate_repetitive(
     controller learns in place (its table is what it learned by the end). Like
     :func:`pms.simulate_closed_loop`: the bench's LVDT noise on the measurement, its output
     disturbance on both. Errors before ``learn_from`` (samples) are not learned (a lead-in)."""
-    from pms.learn import _signal
+    from pms.learn import _signal, command_limits
     from pms.simulate import bench_plant
 
     r = np.ascontiguousarray(_signal(r, "r"))
@@ -261,7 +261,7 @@ def simulate_repetitive(
         target=tgt,
         noise=np.ascontiguousarray(n),
         preview=int(design.preview),
-        limits=tuple(float(v) for v in design.travel),
+        limits=command_limits(design),
         learn_from=int(learn_from),
     )
     y = np.asarray(y) if d is None else np.asarray(y) + d

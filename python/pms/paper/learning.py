@@ -30,7 +30,11 @@ Each row: ``scenario``, ``target`` ("r" / "F r"), ``rms_um`` (RMS of target − 
 trial, trial 1 unlearned), ``first_true_rms_um`` (trial 1 on the true y),
 ``validated_rms_um`` (true y, fresh noise), ``best_rms_um``,
 ``monotone`` (after the third trial no trial > 10 % above the best so far), ``converged``,
-``u_min_V``/``u_max_V`` over the validation and ``u_in_range``, ``repeat_rms_um`` (with
+``u_min_V``/``u_max_V`` over the validation's settled half (as the tracking rows), ``u_run_V``
+its range over the run (start-up included, the tail past the run where the preview holds the
+last sample not), ``u_at_limit_samples`` / ``u_at_limit_until_s`` the run's samples on an
+amplifier limit and where the last one ends (the sine's lead-in from rest: Γ̂⁻¹ asked for less
+than its lower edge gives u_min for the first ~1 ms), ``u_in_range`` (the whole trial), ``repeat_rms_um`` (with
 ``repeat``: the learned command run again, measured: the trial-to-trial spread), ``rho`` (the convergence
 condition reached, < 1), ``period``, ``elapsed_s`` (wall) and ``cpu_s`` (this process). Figures (with ``out_dir``):
 ``learning_convergence.png`` (RMS per trial, log scale, one line per scenario) and
@@ -48,7 +52,7 @@ import numpy as np
 import scipy.signal as sg
 
 from pms.errors import InvalidArgument
-from pms.learn import closed_loop_trial, is_monotone, learn
+from pms.learn import closed_loop_trial, command_limits, is_monotone, learn
 from pms.paper.scenarios import REFERENCE_TAIL, SCENARIOS, Scenario
 
 __all__ = ["RASTER", "learning_rows", "raster", "raster_design", "scenario_period"]
@@ -146,10 +150,13 @@ def _one(
     t0, c0 = time.perf_counter(), time.process_time()
     n_run = round(max(sc.duration_s, float(min_duration_s)) * fs)
     r = np.asarray(sc.signal(np.arange(n_run + REFERENCE_TAIL) / fs), dtype=float)
-    # the loop clamps a reference outside the design's travel (e.g. the sine's lead-in from 0 µm
-    # below an identified travel starting at 0.05 µm): learn and score what it can follow
-    r = np.clip(r, *design.travel)
-    target = np.clip(_target(design, r, sc.smooth), *design.travel)
+    # the loop clamps a reference outside the design's travel, rest (0 µm) counted as inside:
+    # learn and score what it can follow. (Clipping the sine's lead-in from rest to an
+    # identified lower edge of a few nm made a step at k = 0 that the sine's exact F turned
+    # into a rail-to-rail start: u [-20, 120] V in every sine row.)
+    lim = command_limits(design)
+    r = np.clip(r, *lim)
+    target = np.clip(_target(design, r, sc.smooth), *lim)
     period = scenario_period(fs, sc.reference_hz)
     if 2 * period > n_run // 2:  # too few periods for the periodic form: learn the trial
         period = None
@@ -181,7 +188,12 @@ def _one(
     for _ in range(int(repeat)):
         y = trial(res.command)
         again.append(float(np.sqrt(np.mean((target - y)[k] ** 2))))
-    u_lo, u_hi = float(v.u.min()), float(v.u.max())
+    # u as the tracking rows report it (pms.paper.scenarios.score): its range over the settled
+    # half, and the samples of the run (start-up included, the tail past it not: there the
+    # preview runs out of reference and holds its last sample) where u sat on a limit
+    u_run = v.u[:n_run]
+    at_limit = np.flatnonzero((u_run <= design.u_min + 1e-9) | (u_run >= design.u_max - 1e-9))
+    u_lo, u_hi = float(u_run[k].min()), float(u_run[k].max())
     row = {
         "scenario": sc.name,
         "controller": design.name,
@@ -195,7 +207,10 @@ def _one(
         "converged": bool(res.converged),
         "u_min_V": u_lo,
         "u_max_V": u_hi,
-        "u_in_range": bool(design.u_min <= u_lo and u_hi <= design.u_max),
+        "u_in_range": bool(design.u_min <= v.u.min() and v.u.max() <= design.u_max),
+        "u_run_V": (float(u_run.min()), float(u_run.max())),
+        "u_at_limit_samples": int(at_limit.size),
+        "u_at_limit_until_s": float((at_limit[-1] + 1) / fs) if at_limit.size else None,
         "rho": float(res.filter.rho),
         "repeat_rms_um": again,
         "period": period,
@@ -274,8 +289,14 @@ def learning_rows(
         say(
             f"  {sc.name}: trial 1 {row['rms_um'][0]:.4f} µm → validated "
             f"{row['validated_rms_um']:.4f} µm (target {row['target']}), monotone "
-            f"{row['monotone']}, u [{row['u_min_V']:.1f}, {row['u_max_V']:.1f}] V, "
-            f"{row['elapsed_s']:.1f} s"
+            f"{row['monotone']}, u [{row['u_min_V']:.1f}, {row['u_max_V']:.1f}] V settled"
+            + (
+                f" ({row['u_at_limit_samples']} samples at a limit, all before "
+                f"{1e3 * row['u_at_limit_until_s']:.1f} ms)"
+                if row["u_at_limit_samples"]
+                else ""
+            )
+            + f", {row['elapsed_s']:.1f} s"
         )
     figures: list[Path] = []
     if out_dir is not None:
