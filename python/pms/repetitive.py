@@ -8,11 +8,16 @@ refreshes every entry once per period (``pms_core::repetitive``):
 
     c[j] = Σ_{m=−M..M} q[|m|] · (c + γ·e[· + ℓ])[j − N + m],   r_cmd = clip(r + c, travel)
 
-- Q (the symmetric FIR q) is the periodic robustness filter of :func:`pms.learn.learning_filter`
-  on the N-point grid of the period's harmonics, realised exactly as a zero-phase FIR of
-  M = N/2 taps (on a periodic signal a circular filter of N points is a FIR of half-length N/2):
-  it passes the reference's harmonics (``harmonic_hz``) where the convergence condition holds
-  and blocks the other harmonics of the period.
+- Q (the symmetric FIR q, M = N/2) is the periodic robustness filter of
+  :func:`pms.learn.learning_filter` on the N-point grid of the period's harmonics: it passes
+  the reference's harmonics (``harmonic_hz``) where the convergence condition holds and blocks
+  the other bins of the period, DC included (``learn_dc``: the feedback rejects a constant
+  error). The taps equal Q_k exactly at the learned bins and are least-squares small elsewhere,
+  between the bins weighted by |Ĝ⁻¹F| (``band_limited``): the table is the recursion
+  c = z^−N Q(c + γ e) along time, so what does not repeat in e (an output step, unconverged
+  tones, the LVDT noise) reaches the command at Q's response off the grid, and the
+  grid-exact FIR's sidelobes (1-10 %) there were volts where |Ĝ⁻¹F| is 10³-10⁵ (held-out
+  seed 100: max |Ĝ⁻¹F·Q| above 2 kHz 1830 → 28, u in periods 1-40 [7, 115] → [19, 81] V).
 - L = γ·z^ℓ: the phase lead ℓ (samples) is chosen on the grid; as L has no magnitude of its
   own, Q is lowered further at each harmonic to Q_k ≤ ρ_max / (|1 − γ e^{jω_k ℓ} T̂_k| +
   γ|T̂_k|·W_cl,k), and ℓ is the lead that keeps the most of Q.
@@ -45,10 +50,13 @@ refreshes every entry once per period (``pms_core::repetitive``):
   their K (resonators included) is in T̂, so the filters are computed on the loop that runs.
   What the table cannot learn is what does not repeat in N samples: the tones the resonators
   have not converged on yet (bandwidths of 3-9 Hz: 20-50 ms time constants) and an output
-  step's transient; the feedback rejects those. Off the grid Q's FIR is not 0: the DC bin's
-  lobe passes 0.5-0.9 at 50-120 Hz, so a tone residue there is learned and played back a table
-  period later (held-out seed 100, periods 31-40 after the 20 ms lead-in: 0.0212 µm with the
-  table, 0.0153 with it held at 0; switched on at 0.25 s, the loop settled: 0.0053).
+  step's transient; the feedback rejects those (bench_learn, periods 31-40 after the 24 ms
+  lead-in from rest: two_modes_disturbed 0.0212 µm with the table, 0.0214 with it held at 0,
+  its 120 Hz tone unconverged and its 0.5 µm output step 15 ms before; seed 102 0.0210 /
+  0.0207, its output step inside those periods, 0.0024 without it). Learning DC as well (the
+  grid-exact FIR: its DC lobe passed 0.5-0.9 at 50-120 Hz) learned the step's offset and the
+  tone residue and played them back a table period later: 0.0246 µm on two_modes_disturbed,
+  u [−18, 99] V.
 
 N must be a whole number of samples: at 20 kHz a 600 Hz sine has 33⅓ samples per period, so the
 table covers three periods (N = 100) and Q blocks the 200 / 400 Hz bins in between.
@@ -61,6 +69,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from pms import _core
 from pms.errors import InvalidArgument
@@ -96,16 +105,102 @@ def _fir_response(q: np.ndarray, f: np.ndarray, fs: float) -> np.ndarray:
     return q[0] + 2 * (np.cos(np.outer(w, m)) @ q[1:])
 
 
-def rc_check(design: Any, rc: Any, *, model: Any = None, model_error: Any = None, **kw: Any):
-    """ρ = max_k |Q_k|(|1 − γ z^ℓ T̂_k| + γ|T̂_k| W_cl,k) over the period's harmonics."""
+def _cos_basis(f: np.ndarray, fs: float, M: int) -> np.ndarray:
+    """Rows: Q(f) = q[0] + 2 Σ_m q[m] cos(ω m) as a linear map of q[0..=M]."""
+    B = np.ones((f.size, M + 1))
+    B[:, 1:] = 2 * np.cos(np.outer(2 * np.pi * f / fs, np.arange(1, M + 1)))
+    return B
+
+
+def _taps_band_limited(
+    Qk: np.ndarray, learned: np.ndarray, N: int, fs: float, f_dense: np.ndarray, w_dense: np.ndarray
+) -> np.ndarray:
+    """Half taps q[0..=M] equal to Qk at the learned bins, as small as least squares makes them
+    elsewhere: at the period's other bins (weight 100) and between the bins (weight
+    ``w_dense``, beyond half a bin from a learned one).
+
+    The table is an LTI recursion along time, c = z^−N Q (c + γ e) (every entry is refreshed
+    from the errors a period earlier), so Q acts on whatever e holds at every frequency, not
+    only at the period's bins: an output step, the tones the feedback has not rejected yet and
+    the LVDT noise pass into the command at |Q(f)| off the grid. The grid-exact FIR
+    (:func:`_taps_from_grid`, the Dirichlet interpolation of Qk) has sidelobes there of 1-10 %,
+    and where |Ĝ⁻¹F| is 10³-10⁵ (above 2 kHz on stages with extra modes) that is volts."""
+    M = N // 2
+    f = np.fft.rfftfreq(N, 1.0 / fs)
+    h = np.flatnonzero(learned)
+    A, b = _cos_basis(f[h], fs, M), Qk[h]
+    others = np.setdiff1d(np.arange(f.size), h)
+    far = np.min(np.abs(f_dense[:, None] - f[h][None, :]), axis=1) > 0.5 * fs / N
+    H = np.vstack(
+        [
+            100.0 * _cos_basis(f[others], fs, M),
+            (w_dense * far)[:, None] * _cos_basis(f_dense, fs, M),
+        ]
+    )
+    # equality-constrained least squares by the null space of A (exact at the fixed bins)
+    q_p = np.linalg.lstsq(A, b, rcond=None)[0]
+    Z = scipy.linalg.null_space(A)
+    if Z.shape[1] == 0:
+        return q_p
+    y = np.linalg.lstsq(H @ Z, -(H @ q_p), rcond=None)[0]
+    return q_p + Z @ y
+
+
+def _loop_bound(
+    design: Any,
+    f: np.ndarray,
+    gain: float,
+    lead: int,
+    *,
+    model: Any = None,
+    model_error: Any = None,
+    model_error_hz: float = 1000.0,
+    hysteresis_error: float = 0.3,
+    **_: Any,
+) -> np.ndarray:
+    """|1 − γ z^ℓ T̂| + γ|T̂| W_cl at any frequencies f (Hz), as learning_filter forms it."""
+    from pms.learn import _model_error_mag, closed_loop_uncertainty
+
+    unc = closed_loop_uncertainty(
+        design,
+        f,
+        _model_error_mag(model_error, f, model_error_hz),
+        model=model,
+        hysteresis_error=hysteresis_error,
+    )
+    z = np.exp(2j * np.pi * f / float(design.fs))
+    T = unc["T"]
+    return np.abs(1 - gain * z**lead * T) + gain * np.abs(T) * unc["W_cl"]
+
+
+def _dense_grid(fs: float) -> np.ndarray:
+    return np.linspace(0.0, 0.5 * fs, 4001)
+
+
+def rc_check(
+    design: Any,
+    rc: Any,
+    *,
+    model: Any = None,
+    model_error: Any = None,
+    dense: bool = False,
+    **kw: Any,
+):
+    """ρ = max_k |Q_k|(|1 − γ z^ℓ T̂_k| + γ|T̂_k| W_cl,k) over the period's harmonics; with
+    ``dense``, over a dense grid of 0 … fs/2 (4001 points) instead: the table acts on e at every
+    frequency (c = z^−N Q(c + γ e)), so ρ < 1 there is the classical sufficient condition for
+    the repetitive loop's stability for every loop in the uncertainty set."""
     N = int(rc.period)
+    g, lead = float(rc.gain), int(rc.lead)
+    if dense:
+        f = _dense_grid(float(design.fs))
+        Q = _fir_response(np.asarray(rc.taps), f, float(design.fs))
+        loop = _loop_bound(design, f, g, lead, model=model, model_error=model_error, **kw)
+        return float(np.max(np.abs(Q) * loop))
     lf = learning_filter(design, 2 * N, model=model, model_error=model_error, period=N, **kw)
     Qk = _fir_response(np.asarray(rc.taps), lf.f, lf.fs)
     z = np.exp(2j * np.pi * lf.f / lf.fs)
-    g = float(rc.gain)
-    return float(
-        np.max(np.abs(Qk) * (np.abs(1 - g * z ** int(rc.lead) * lf.T) + g * np.abs(lf.T) * lf.W_cl))
-    )
+    return float(np.max(np.abs(Qk) * (np.abs(1 - g * z**lead * lf.T) + g * np.abs(lf.T) * lf.W_cl)))
 
 
 def design_repetitive(
@@ -121,6 +216,8 @@ def design_repetitive(
     table: Any = None,
     guard: float = 3.0,
     max_command_gain: float | None = 30.0,
+    learn_dc: bool = False,
+    band_limited: bool = True,
     **filter_options: Any,
 ) -> Any:
     """A ``RepetitiveController`` for ``design`` and a reference of ``period`` samples (see the
@@ -130,8 +227,14 @@ def design_repetitive(
     output step of the bench grows the error without the learning being at fault: 1.3 tripped
     on the paper bench's transient and slowed it from 0.0056 to 0.0090 µm, 2 tripped on
     two_modes_disturbed's step and the ramp back kicked its loop into saturation, 0.17 → 4.1
-    µm, measured while the ramp back still stepped the command) and ``max_command_gain`` (None: off) as in the module doc. Raises InvalidArgument when
-    no lead gives ρ < 1."""
+    µm, measured while the ramp back still stepped the command) and ``max_command_gain`` (None:
+    off) as in the module doc. ``band_limited`` (default): the taps keep Q_k at the learned
+    bins and are as small as least squares makes them elsewhere, between the bins weighted by
+    |Ĝ⁻¹F|/max_command_gain (:func:`_taps_band_limited`; False: the grid-exact FIR, whose
+    sidelobes pass what does not repeat into the command). ``learn_dc`` (default False): the
+    DC bin is not learned: the feedback rejects a constant error, and a table learning an
+    output step's offset period by period against it swung u to [−11, 92] V on
+    two_modes_disturbed after its 0.5 µm step. Raises InvalidArgument when no lead gives ρ < 1."""
     N = int(period)
     if N != period or N < 4:
         raise InvalidArgument(f"period must be a whole number of samples ≥ 4, got {period}")
@@ -181,7 +284,39 @@ def design_repetitive(
             "harmonic of the reference under the convergence condition"
         )
     _, lead, Qk, _ = best
+    Qk = Qk.copy()
+    if harmonic_hz is not None:
+        h = lf.f / float(harmonic_hz)
+        learned = np.abs(h - np.round(h)) < 1e-6
+    else:
+        learned = np.ones(lf.f.size, dtype=bool)
+    if not learn_dc:
+        learned[0] = False
+        Qk[0] = 0.0
+    if not np.any(Qk[learned] > 0):
+        raise InvalidArgument(
+            "the repetitive controller would learn no harmonic of the reference "
+            "(only DC passes the convergence condition; learn_dc=True learns it)"
+        )
     q = _taps_from_grid(Qk, N)
+    if band_limited and not np.all(learned):
+        loop = np.abs(1 - gain * z**lead * lf.T) + gain * np.abs(lf.T) * lf.W_cl
+        # bins where the condition allows little (or nothing: W_cl = inf) are held at 0 exactly
+        pinned = learned | ~(loop * 0.05 < rho_max)
+        pinned[0] = True  # DC: Q_0 as designed (0 unless learn_dc)
+        fd = _dense_grid(lf.fs)
+        wd = np.ones_like(fd)
+        if max_command_gain is not None:
+            from pms.learn import _loop_parts
+
+            ffd = np.abs(_loop_parts(design, fd, model)["FF"])
+            wd = np.sqrt(1.0 + (ffd / float(max_command_gain)) ** 2)
+        q_bl = _taps_band_limited(np.where(learned, Qk, 0.0), pinned, N, lf.fs, fd, wd)
+        grid = _fir_response(q_bl, lf.f, lf.fs)
+        with np.errstate(invalid="ignore"):
+            rho_bl = float(np.max(np.where(np.abs(grid) > 1e-12, np.abs(grid) * loop, 0.0)))
+        if np.all(np.isfinite(q_bl)) and rho_bl <= rho_max * (1 + 1e-9):
+            q = q_bl
     lo, hi = (float(v) for v in design.travel)
     c_max = (hi - lo) if c_max is None else float(c_max)
     return _core.RepetitiveController(

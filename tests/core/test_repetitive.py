@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pms import RepetitiveController
-from pms.paper.scenarios import default_bench, sine_with_lead_in
+from pms.paper.scenarios import LEAD_IN_SIGMA_S, default_bench, sine_with_lead_in
 
 FS = 20000.0
 
@@ -127,17 +127,17 @@ def test_repetitive_loop_learns_sine600(design600):
     assert rc.ahead == design600.preview and rc.period == 100
     rho = pms.repetitive.rc_check(design600, rc, model=bench, model_error_hz=5000.0)
     assert rho <= 0.9 + 1e-9
-    n_lead, periods = 400, 40
-    n = n_lead + int(np.ceil(periods * FS / 600)) + 256
+    n_lead, periods = N_LEAD, 40
+    k0 = int(np.ceil(n_lead / (FS / 600)))
+    n = int(np.ceil((k0 + periods) * FS / 600)) + 256
     r = sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0)
     res = pms.simulate_repetitive(bench, design600, rc, r, seed=5, learn_from=n_lead)
     per = res.rms_per_period(1 / 600.0, n=n - 256)
-    k0 = int(np.ceil(n_lead / (FS / 600)))
     per = per[k0 : k0 + periods]
     assert per.size == periods
-    # unlearned first period: measured 0.099 µm (0.25 before closed_loop's lead-in removed
-    # the start-up step of Ĝ⁻¹F); the last ten learned ones below RC_TOL
-    assert per[0] > 0.06
+    # unlearned first period after the lead-in: measured 0.279 µm; the last ten learned ones
+    # below RC_TOL
+    assert per[0] > 0.2
     assert np.mean(per[-10:]) < RC_TOL
     assert design600.u_min <= res.u.min() and res.u.max() <= design600.u_max
     assert np.all(np.isfinite(rc.table))
@@ -148,9 +148,54 @@ def test_repetitive_loop_learns_sine600(design600):
         )
 
 
-# measured on this bench and seed: 0.0084 µm over periods 31-40 (0.027 without the
-# command-gain cap, max_command_gain=None)
+def test_band_limited_taps_keep_the_harmonics_and_pass_less_elsewhere(design600):
+    """The table is the LTI recursion c = z^−N Q(c + γ e) along time, so Q acts on e off the
+    period's grid too: the band-limited taps keep Q at the learned harmonics (600 / 1200 /
+    1800 Hz), leave DC to the feedback and pass less of the rest through Ĝ⁻¹F (measured on the
+    paper design: max |Ĝ⁻¹F·Q| above 2 kHz 8.6 against 29.5 for the grid-exact taps)."""
+    from pms.learn import _loop_parts
+    from pms.repetitive import _dense_grid, _fir_response
+
+    bench = default_bench()
+    kw = {"harmonic_hz": 600.0, "model": bench, "model_error_hz": 5000.0, "rho_max": 0.9}
+    bl = pms.design_repetitive(design600, 100, **kw)
+    grid = pms.design_repetitive(design600, 100, band_limited=False, **kw)
+    dc = pms.design_repetitive(design600, 100, learn_dc=True, **kw)
+    f = np.array([0.0, 200.0, 400.0, 600.0, 1200.0, 1800.0])
+    q_bl, q_grid, q_dc = (_fir_response(np.asarray(x.taps), f, FS) for x in (bl, grid, dc))
+    np.testing.assert_allclose(q_bl[3:], q_grid[3:], atol=1e-9)  # the learned harmonics
+    assert q_bl[3] > 0.9 and q_grid[0] == pytest.approx(0.0, abs=1e-9)
+    assert q_bl[0] == pytest.approx(0.0, abs=1e-9)  # DC is the feedback's
+    assert np.all(np.abs(q_bl[1:3]) < 0.05)  # 200 / 400 Hz: not learned (measured ≤ 0.03)
+    assert q_dc[0] == pytest.approx(1.0, abs=1e-6)  # learn_dc: DC learned as designed
+    fd = _dense_grid(FS)
+    ff = np.abs(_loop_parts(design600, fd, bench)["FF"])
+    hi = fd > 2000.0
+
+    def cost(x):
+        return float(np.max(ff[hi] * np.abs(_fir_response(np.asarray(x.taps), fd[hi], FS))))
+
+    assert cost(bl) < 0.5 * cost(grid)  # measured 8.6 / 29.5
+    for x in (bl, grid):
+        assert pms.repetitive.rc_check(design600, x, model=bench, model_error_hz=5000.0) <= 0.9
+        # nominal (no model error, no hysteresis error): stable on the dense grid (measured
+        # 0.50); the robust bound exceeds 1 near 700 Hz, where the feedback's |S| peaks and
+        # 101 taps cannot fall from Q(600 Hz) = 1 fast enough
+        nominal = pms.repetitive.rc_check(
+            design600,
+            x,
+            model=bench,
+            dense=True,
+            model_error=lambda f: np.zeros_like(f),
+            hysteresis_error=0.0,
+        )
+        assert nominal < 0.6
+
+
+# measured on this bench and seed: 0.0073 µm over periods 31-40 after the 24 ms lead-in
+# (0.0070 with the grid-exact taps; 0.027 without the command-gain cap, before the lead-in)
 RC_TOL = 0.012
+N_LEAD = round(24 * LEAD_IN_SIGMA_S * FS)  # the sine's lead-in from rest (480 samples)
 
 
 @pytest.mark.slow  # 22 s: the design with two resonant terms
@@ -159,9 +204,11 @@ def test_learns_on_a_loop_with_resonant_tone_terms_through_an_output_step():
     the output step at 60 ms trips the guard. Before, the guard's ramp back and the learning's
     restart stepped the command by one period's increment (0.09 µm: ±250 V through Ĝ⁻¹F), u
     saturated and table and resonators diverged together: periods 31-40 at 2.84 µm, u at both
-    limits, |Δc| up to 0.93 µm per sample. Measured now (with closed_loop's lead-in): 0.0155 µm,
-    u in [−10.0, 91.3] V, off the rails, |Δc| ≤ 0.018 µm (what is left is the resonators'
-    unconverged tones and the step's transient)."""
+    limits, |Δc| up to 0.93 µm per sample. Measured now (24 ms lead-in from rest, band-limited
+    taps, DC not learned): 0.0164 µm, u in [20.1, 72.1] V after the lead-in, |Δc| ≤ 0.016 µm;
+    learning DC as well: 0.0186 µm and u in [−10.9, 91.9] V (the table learned the step's
+    offset against the feedback). What is left is the resonators' unconverged tones and the
+    step's transient."""
     bench = pms.benches.named()["two_modes_disturbed"]
     model = bench.stage
     design = pms.design_composite(
@@ -171,16 +218,16 @@ def test_learns_on_a_loop_with_resonant_tone_terms_through_an_output_step():
     rc = pms.design_repetitive(
         design, 100, harmonic_hz=600.0, model=model, model_error_hz=5000.0, rho_max=0.9
     )
-    n_lead, periods = 400, 40
-    n = n_lead + int(np.ceil(periods * FS / 600)) + 256
+    n_lead, periods = N_LEAD, 40
+    k0 = int(np.ceil(n_lead / (FS / 600)))
+    n = int(np.ceil((k0 + periods) * FS / 600)) + 256
     r = sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0)
     res = pms.simulate_repetitive(bench, design, rc, r, seed=5, learn_from=n_lead)
     per = res.rms_per_period(1 / 600.0, n=n - 256)
-    k0 = int(np.ceil(n_lead / (FS / 600)))
     per = per[k0 : k0 + periods]
     assert per.size == periods
     assert rc.trips >= 1  # the step tripped the guard (measured 1)
-    assert np.mean(per[30:40]) < 0.03
+    assert np.mean(per[30:40]) < 0.02
     u = res.u[n_lead : n - 256]
-    assert bench.u_min < u.min() and u.max() < bench.u_max  # off the rails (it diverged there)
-    assert np.max(np.abs(np.diff(res.c[n_lead : n - 256]))) < 0.03
+    assert 10.0 < u.min() and u.max() < 80.0  # far off the rails (it diverged there)
+    assert np.max(np.abs(np.diff(res.c[n_lead : n - 256]))) < 0.025
