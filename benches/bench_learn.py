@@ -16,7 +16,11 @@ held-out seeds 100-102 (``pms.benches.HELD_OUT_SEEDS``; never tuned on).
 
 Each ILC row: RMS(target − y_measured) per trial over the settled half (trial 1 unlearned),
 then a fresh validation trial with new noise scored on the TRUE y; monotone = after the third
-trial no trial more than 10 % above the best so far; u range over the validation run. Trials
+trial no trial more than 10 % above the best so far; mono±3σ = the same rule, a trial failing
+it only by more than 3 standard errors of the difference (``pms.learn.is_monotone(sigma=)``,
+σ from each trial's own scored half, ``pms.learn.rms_spread``; σ/rms = their pooled relative
+size): at the LVDT floor one command's reruns spread by ±2-5 % and the best so far is the least
+of many draws; u over the validation's settled half, and the run's samples at a limit. Trials
 last at least 0.5 s (``learning_rows``' ``min_duration_s``: the sine's and the raster's
 references continued). Repetitive control (sine600, N = 100 samples = three 600 Hz periods,
 ``design_repetitive``'s defaults: guard 3, command-gain cap 30), on the same tone-rejecting
@@ -148,6 +152,12 @@ def run_rc(design, bench, model, w_m, seed, periods=40, **kw):
     return per, per_off, per_late, step_periods(bench, n_lead, periods), rc, u_scored, at
 
 
+def rel_sigma(row) -> float:
+    """The trials' RMS standard error relative to their RMS (pooled, rms_spread)."""
+    v, s = np.asarray(row["rms_um"]), np.asarray(row["rms_sigma_um"])
+    return float(np.sqrt(np.nanmean((s / v) ** 2)))
+
+
 def lim(row) -> str:
     """Samples of the run with u on a limit, and until when (ms)."""
     n = row["u_at_limit_samples"]
@@ -174,6 +184,7 @@ def main() -> None:
         a.cache.mkdir(parents=True, exist_ok=True)
     print(
         f"{'bench':<20} {'scenario':<9} {'tgt':>3} {'trial 1':>7} {'valid':>7} {'mono':<5} "
+        f"{'mono±3σ':<7} {'σ/rms':>5} "
         f"{'u settled':<13} {'at lim':>10} {'cpu s':>5} {'rerun min-max':>13}  RMS per trial (µm, measured)"
     )
     rc_rows = []
@@ -195,7 +206,8 @@ def main() -> None:
         for r in rows:
             print(
                 f"{name:<20} {r['scenario']:<9} {r['target']:>3} {r['first_true_rms_um']:7.4f} "
-                f"{r['validated_rms_um']:7.4f} {r['monotone']!s:<5} "
+                f"{r['validated_rms_um']:7.4f} {r['monotone']!s:<5} {r['monotone_noise']!s:<7} "
+                f"{rel_sigma(r):5.3f} "
                 f"[{r['u_min_V']:5.1f},{r['u_max_V']:5.1f}] {lim(r):>10} {r['cpu_s']:5.1f} "
                 f"{spread(r):>13}  " + " ".join(f"{x:.3f}" for x in r["rms_um"])
             )

@@ -182,6 +182,53 @@ def test_closed_loop_trial_fresh_noise(design600, r600):
 def test_is_monotone():
     assert is_monotone([1.0, 0.1, 0.5, 0.05, 0.054, 0.05])
     assert not is_monotone([1.0, 0.1, 0.05, 0.04, 0.05])
+    # noise-aware: 15 % above the best passes when the RMS estimates spread by 2 % (allowed
+    # 10 % + 3·0.02·√(v² + best²) ≈ 19 %), 30 % does not; with no spread it is the 10 % rule
+    rms = [1.0, 0.1, 0.05, 0.05, 0.0575]
+    assert not is_monotone(rms)
+    assert is_monotone(rms, sigma=[0.02 * v for v in rms])
+    assert not is_monotone(rms, sigma=[0.0] * 5)
+    assert not is_monotone([*rms[:4], 0.065], sigma=[0.02 * v for v in rms])
+    with pytest.raises(InvalidArgument, match="sigma"):
+        is_monotone(rms, sigma=[0.01])
+
+
+def test_rms_spread_is_the_standard_error_of_the_rms():
+    """White noise of σ over N samples: RMS(e) has standard error σ/√(2N); the 5-block
+    estimate (4 degrees of freedom, biased low by c4 = 0.94) averages to it (measured 0.95 ×)."""
+    from pms.learn import rms_spread
+
+    rng = np.random.default_rng(0)
+    N, sig = 5000, 0.01
+    est = [rms_spread(rng.normal(0, sig, N), 100) for _ in range(400)]
+    assert np.mean(est) == pytest.approx(0.94 * sig / np.sqrt(2 * N), rel=0.08)
+    # with a periodic error the noise's projection on it spreads the RMS too (Monte Carlo);
+    # blocks of whole periods (300 samples: 5 of 900) see only that, blocks that cut the
+    # period (5 of 1000) count the error's own shape as spread
+    s300 = 0.05 * np.sin(2 * np.pi * np.arange(N) / 300)
+    draws = [s300 + rng.normal(0, sig, N) for _ in range(400)]
+    mc = np.std([np.sqrt(np.mean(e**2)) for e in draws[:400]], ddof=1)
+    est = np.mean([rms_spread(e, 300) for e in draws])
+    assert est == pytest.approx(mc, rel=0.12)  # measured 1.00 ×
+    assert np.mean([rms_spread(e) for e in draws[:50]]) > 1.5 * est  # measured 2.1 ×
+    assert np.isnan(rms_spread(np.ones(150), 100))  # fewer than 2 whole-period blocks
+
+
+def test_rms_spread_predicts_the_rerun_spread(design600, r600):
+    """On the paper bench (LVDT noise 0.01 µm, hysteresis dithered by it) the trial's own
+    estimate is near the spread of reruns of one command (measured over 12 reruns: estimate
+    0.9-1.3× the standard deviation)."""
+    from pms.learn import rms_spread
+
+    trial = pms.closed_loop_trial(default_bench(), design600, seed=21)
+    k = slice(N_RUN // 2, N_RUN)
+    rms, est = [], []
+    for _ in range(12):
+        e = (r600 - trial(r600))[k]
+        rms.append(np.sqrt(np.mean(e**2)))
+        est.append(rms_spread(e, 100))
+    ratio = np.mean(est) / np.std(rms, ddof=1)
+    assert 0.5 < ratio < 2.0
 
 
 def test_uncertainty_is_the_worst_case_over_the_set(design600):

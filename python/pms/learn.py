@@ -117,6 +117,7 @@ __all__ = [
     "learn",
     "learning_filter",
     "plot_learning",
+    "rms_spread",
 ]
 
 
@@ -595,6 +596,7 @@ class IterativeLearning:
         self.correction = np.zeros(n)
         self.history: list[TrialRecord] = []
         self.rms: list[float] = []
+        self.rms_sigma: list[float] = []  # standard error of each trial's RMS (rms_spread)
         self.keep_history = keep_history
 
     @property
@@ -735,6 +737,7 @@ class IterativeLearning:
             self._est = est
             self.estimate, self.q_used, self._scale, self._best = extra[:4]
         self.rms.append(rms)
+        self.rms_sigma.append(rms_spread(e[self.scored], P))
         if self.keep_history:
             self.history.append(TrialRecord(cmd, y, e, rms, g))
         return rms
@@ -755,6 +758,8 @@ class LearningResult:
     filter: LearningFilter
     history: list[TrialRecord] = field(repr=False)
     learner: IterativeLearning = field(repr=False)
+    #: the standard error of each trial's RMS (:func:`rms_spread`), µm
+    rms_sigma: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -767,13 +772,65 @@ class LearningResult:
         }
 
 
-def is_monotone(rms: list[float], *, after: int = 3, slack: float = 0.10) -> bool:
-    """After the first ``after`` trials, no trial more than ``slack`` above the best so far."""
+def rms_spread(e: Any, period: int | None = None, blocks: int = 5) -> float:
+    """The standard error (µm) of RMS(e) as an estimate of the trial's RMS: what reruns of one
+    command with fresh noise spread by.
+
+    e is cut into ``blocks`` (5) blocks of whole reference periods (``period`` samples; the
+    blocks then hold the same deterministic error and differ by the noise only); from the
+    spread s of their mean squares, σ_RMS = s/√B / (2·RMS). Blocks of 1000 samples (50 ms)
+    and more are longer than the noise's memory in the loop (the LVDT noise passes the feedback
+    to u, and the stage's hysteresis turns the dither into a true-y error with memory): on the
+    bench family's 0.5 s trials (scored half 5000 samples) the estimate was 0.8-1.6× the
+    standard deviation measured over 30 reruns of one command (two_modes_disturbed's raster
+    0.00023 / 0.00022 µm, paper sine600 0.00011 / 0.00010), shorter blocks overestimated it
+    (25 blocks of 200: 0.00032). Returns NaN when e holds fewer than 2 such blocks."""
+    e = np.asarray(e, dtype=float).reshape(-1)
+    p = 1 if period is None else max(1, int(period))
+    length = p * max(1, (e.size // int(blocks)) // p)
+    B = e.size // length
+    if B < 2:
+        return float("nan")
+    ms = np.mean(e[: B * length].reshape(B, length) ** 2, axis=1)
+    rms = float(np.sqrt(np.mean(ms)))
+    if rms == 0.0:
+        return 0.0
+    return float(np.std(ms, ddof=1) / np.sqrt(B) / (2.0 * rms))
+
+
+def is_monotone(
+    rms: list[float],
+    *,
+    after: int = 3,
+    slack: float = 0.10,
+    sigma: list[float] | None = None,
+    k: float = 3.0,
+) -> bool:
+    """After the first ``after`` trials, no trial more than ``slack`` above the best so far.
+
+    With ``sigma`` (the standard error of each trial's RMS, :func:`rms_spread`) the check is
+    the noise-aware form: no trial more than ``slack`` above the best so far by more than
+    ``k`` standard errors of the difference, v_j − (1 + slack)·best > k·√(σ_j² + σ_best²), σ
+    pooled over the trials (σ_i = s·v_i, s the RMS of σ_i/v_i). At the LVDT floor a trial's
+    RMS is mostly the noise and one command's reruns spread by ±2-5 %; the best so far is the
+    least of many such draws, so the plain 10 % rule then fails on noise alone
+    (two_modes_disturbed's raster, one command rerun 20 times: best-so-far ratio up to 1.096)."""
+    if sigma is not None:
+        v = np.asarray(rms, dtype=float)
+        sg = np.asarray(sigma, dtype=float)
+        if sg.shape != v.shape:
+            raise InvalidArgument(f"sigma has {sg.size} values for {v.size} trials")
+        ok = np.isfinite(sg) & (v > 0)
+        s = float(np.sqrt(np.mean((sg[ok] / v[ok]) ** 2))) if np.any(ok) else 0.0
     best = np.inf
-    for j, v in enumerate(rms):
-        if j >= after and v > (1 + slack) * best:
-            return False
-        best = min(best, v)
+    for j, x in enumerate(rms):
+        if j >= after:
+            allow = (1 + slack) * best
+            if sigma is not None:
+                allow += k * s * np.hypot(x, best)
+            if x > allow:
+                return False
+        best = min(best, x)
     return True
 
 
@@ -827,6 +884,7 @@ def learn(
         filter=ilc.filter,
         history=ilc.history,
         learner=ilc,
+        rms_sigma=list(ilc.rms_sigma),
     )
 
 

@@ -29,7 +29,11 @@ scored: 3-19 % over 5 reruns with 1000-2000 scored samples, against a 10 % monot
 Each row: ``scenario``, ``target`` ("r" / "F r"), ``rms_um`` (RMS of target − y_measured per
 trial, trial 1 unlearned), ``first_true_rms_um`` (trial 1 on the true y),
 ``validated_rms_um`` (true y, fresh noise), ``best_rms_um``,
-``monotone`` (after the third trial no trial > 10 % above the best so far), ``converged``,
+``monotone`` (after the third trial no trial > 10 % above the best so far), ``rms_sigma_um``
+(each trial's RMS standard error from its own scored half, :func:`pms.learn.rms_spread`),
+``monotone_noise`` (the same rule, a trial failing it only by more than 3 standard errors of
+the difference: at the LVDT floor the 10 % rule fails on the noise of the measured RMS alone,
+see :func:`pms.learn.is_monotone`), ``converged``,
 ``u_min_V``/``u_max_V`` over the validation's settled half (as the tracking rows), ``u_run_V``
 its range over the run (start-up included, the tail past the run where the preview holds the
 last sample not), ``u_at_limit_samples`` / ``u_at_limit_until_s`` the run's samples on an
@@ -204,6 +208,8 @@ def _one(
         "validated_rms_um": float(np.sqrt(np.mean((target - v.y)[k] ** 2))),
         "best_rms_um": float(min(res.rms)),
         "monotone": bool(is_monotone(res.rms)),
+        "rms_sigma_um": [float(x) for x in res.rms_sigma],
+        "monotone_noise": bool(is_monotone(res.rms, sigma=res.rms_sigma)),
         "converged": bool(res.converged),
         "u_min_V": u_lo,
         "u_max_V": u_hi,
