@@ -287,3 +287,31 @@ def test_measured_response_and_guard(design600):
     il.update(il.target - 1.0)  # a trial far worse than the best (1 µm everywhere)
     assert il._scale == pytest.approx(0.5 * scale)
     assert np.allclose(il.command, best_cmd)
+
+
+def test_outer_design_with_inner_feedback_is_modelled_with_it():
+    """An outer design that rejects a tone runs its resonant terms R as a second feedback into
+    Γ̂⁻¹'s target (design.inner_feedback). The learning's loop model includes it: its S
+    agrees with the design's own |S| (continuous K with the tone terms, the model's delay)
+    within 6 % (measured ≤ 2 %) where |S| > 0.1, and is notched at the tone (measured 0.011;
+    0.68 with R left out, as before)."""
+    from pms.learn import design_loop_response
+
+    d = pms.design_composite(
+        pms.PMSModel.paper(),
+        FS,
+        reference_hz=600.0,
+        variant="outer",
+        reject_tones_hz=[120.0],
+        feedback_options={"method": "mixsyn"},
+    )
+    assert d.variant == "outer" and d.inner_feedback is not None
+    f = np.array([30.0, 60.0, 110.0, 120.0, 130.0, 300.0, 600.0, 1000.0])
+    S = np.abs(design_loop_response(d, f)["S"])
+    ref = d.sensitivity(f)
+    big = ref > 0.1
+    np.testing.assert_allclose(S[big], ref[big], rtol=0.06)
+    assert S[3] < 0.05 and ref[3] < 0.05
+    # and the learning filter built on it meets its condition
+    lf = learning_filter(d, 2000, period=100, harmonic_hz=600.0)
+    assert lf.rho <= lf.rho_max + 1e-9 and np.max(lf.Q) > 0.5

@@ -15,7 +15,8 @@ trial (zero-padded, so the filters are non-causal with the trial as preview):
       T̂(z) = z^p · (P·FF + L₀·F) / (1 + L₀),   L₀ = k_h·P·K   (P the ZOH model, FF = Ĝ⁻¹F,
                                                                F the prefilter, p the preview)
 
-  (= z^p·F when P·FF = F, as the feed-forward design makes it). Where |T̂| is small (beyond F's
+  (= z^p·F when P·FF = F, as the feed-forward design makes it; an outer design's inner
+  feedback R, its tone terms into Γ̂⁻¹'s target, adds P·R to L₀). Where |T̂| is small (beyond F's
   band) L is capped: |Q·L| ≤ ``max_inverse_gain`` (3): nothing there to follow, and a
   command with content there costs volts through Ĝ⁻¹.
 - **Convergence condition** (monotone in the 2-norm of the correction error, for every
@@ -147,7 +148,8 @@ def _filter_response(filt: Any, f_hz: np.ndarray, fs: float) -> np.ndarray:
 
 def _loop_parts(design: Any, f: np.ndarray, model: Any = None) -> dict[str, Any]:
     """The pieces of the design's loop at f: P (ZOH model), F, FF (what Γ̂⁻¹ is fed per µm of
-    r_cmd), L0 (the loop at the design's gain), z^p."""
+    r_cmd), L0 (the loop at the design's gain: k_h·P·K, or P·K in the inner variant, plus P·R
+    for an outer design's inner feedback R), z^p."""
     fs = float(design.fs)
     z = np.exp(2j * np.pi * f / fs)
     model = design.model if model is None else model
@@ -167,6 +169,13 @@ def _loop_parts(design: Any, f: np.ndarray, model: Any = None) -> dict[str, Any]
         L0 = P * K if design.variant == "inner" else float(design.k_h) * P * K
     else:
         L0 = np.zeros_like(F)
+    R = getattr(design, "inner_feedback", None)
+    if R is not None:
+        # the outer variant's inner feedback (its resonant tone terms, µm/µm) adds into Γ̂⁻¹'s
+        # target, so it reaches y through Γ∘Γ̂⁻¹ = 1: u = Γ̂⁻¹(FF r + R e) + K e. Across the
+        # hysteresis sector it meets k/k_h like K's k (the loop scales of closed_loop_uncertainty,
+        # as design_composite checks its loop)
+        L0 = L0 + P * _filter_response(R, f, fs)
     return {"P": P, "F": F, "FF": FF, "L0": L0, "zp": z ** int(design.preview)}
 
 
