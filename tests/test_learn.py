@@ -144,6 +144,26 @@ def test_command_stays_in_the_travel(design600, r600):
         assert cmd.min() >= lo and cmd.max() <= hi
 
 
+def test_command_leaves_rest_below_the_lower_edge(design600, r600):
+    """Rest (0 µm) counts as inside the travel, as simulate_closed_loop counts it: a reference
+    leaving rest below an identified lower edge (a few nm) is not clipped into a step at k = 0
+    (through the sine's exact Ĝ⁻¹F, a rail-to-rail start)."""
+    import dataclasses
+
+    from pms.learn import command_limits
+
+    d = dataclasses.replace(design600, travel=(0.005, 80.0))
+    assert command_limits(d) == (0.0, 80.0)
+    assert command_limits(dataclasses.replace(design600, travel=(-1.0, 80.0))) == (-1.0, 80.0)
+    il = IterativeLearning(d, r600, period=100, harmonic_hz=600.0)
+    assert il.command[0] == 0.0 and np.array_equal(il.command, r600)
+    for _ in range(3):
+        il.update(np.zeros(r600.size))
+        assert il.command.min() >= 0.0 and il.command.max() <= 80.0
+    with pytest.raises(InvalidArgument, match="leaves the travel"):
+        IterativeLearning(d, r600 - 0.01)
+
+
 def test_closed_loop_trial_fresh_noise(design600, r600):
     bench = default_bench()
     trial = pms.closed_loop_trial(bench, design600, seed=3)
@@ -162,6 +182,53 @@ def test_closed_loop_trial_fresh_noise(design600, r600):
 def test_is_monotone():
     assert is_monotone([1.0, 0.1, 0.5, 0.05, 0.054, 0.05])
     assert not is_monotone([1.0, 0.1, 0.05, 0.04, 0.05])
+    # noise-aware: 15 % above the best passes when the RMS estimates spread by 2 % (allowed
+    # 10 % + 3·0.02·√(v² + best²) ≈ 19 %), 30 % does not; with no spread it is the 10 % rule
+    rms = [1.0, 0.1, 0.05, 0.05, 0.0575]
+    assert not is_monotone(rms)
+    assert is_monotone(rms, sigma=[0.02 * v for v in rms])
+    assert not is_monotone(rms, sigma=[0.0] * 5)
+    assert not is_monotone([*rms[:4], 0.065], sigma=[0.02 * v for v in rms])
+    with pytest.raises(InvalidArgument, match="sigma"):
+        is_monotone(rms, sigma=[0.01])
+
+
+def test_rms_spread_is_the_standard_error_of_the_rms():
+    """White noise of σ over N samples: RMS(e) has standard error σ/√(2N); the 5-block
+    estimate (4 degrees of freedom, biased low by c4 = 0.94) averages to it (measured 0.95 ×)."""
+    from pms.learn import rms_spread
+
+    rng = np.random.default_rng(0)
+    N, sig = 5000, 0.01
+    est = [rms_spread(rng.normal(0, sig, N), 100) for _ in range(400)]
+    assert np.mean(est) == pytest.approx(0.94 * sig / np.sqrt(2 * N), rel=0.08)
+    # with a periodic error the noise's projection on it spreads the RMS too (Monte Carlo);
+    # blocks of whole periods (300 samples: 5 of 900) see only that, blocks that cut the
+    # period (5 of 1000) count the error's own shape as spread
+    s300 = 0.05 * np.sin(2 * np.pi * np.arange(N) / 300)
+    draws = [s300 + rng.normal(0, sig, N) for _ in range(400)]
+    mc = np.std([np.sqrt(np.mean(e**2)) for e in draws[:400]], ddof=1)
+    est = np.mean([rms_spread(e, 300) for e in draws])
+    assert est == pytest.approx(mc, rel=0.12)  # measured 1.00 ×
+    assert np.mean([rms_spread(e) for e in draws[:50]]) > 1.5 * est  # measured 2.1 ×
+    assert np.isnan(rms_spread(np.ones(150), 100))  # fewer than 2 whole-period blocks
+
+
+def test_rms_spread_predicts_the_rerun_spread(design600, r600):
+    """On the paper bench (LVDT noise 0.01 µm, hysteresis dithered by it) the trial's own
+    estimate is near the spread of reruns of one command (measured over 12 reruns: estimate
+    0.9-1.3× the standard deviation)."""
+    from pms.learn import rms_spread
+
+    trial = pms.closed_loop_trial(default_bench(), design600, seed=21)
+    k = slice(N_RUN // 2, N_RUN)
+    rms, est = [], []
+    for _ in range(12):
+        e = (r600 - trial(r600))[k]
+        rms.append(np.sqrt(np.mean(e**2)))
+        est.append(rms_spread(e, 100))
+    ratio = np.mean(est) / np.std(rms, ddof=1)
+    assert 0.5 < ratio < 2.0
 
 
 def test_uncertainty_is_the_worst_case_over_the_set(design600):
@@ -220,3 +287,31 @@ def test_measured_response_and_guard(design600):
     il.update(il.target - 1.0)  # a trial far worse than the best (1 µm everywhere)
     assert il._scale == pytest.approx(0.5 * scale)
     assert np.allclose(il.command, best_cmd)
+
+
+def test_outer_design_with_inner_feedback_is_modelled_with_it():
+    """An outer design that rejects a tone runs its resonant terms R as a second feedback into
+    Γ̂⁻¹'s target (design.inner_feedback). The learning's loop model includes it: its S
+    agrees with the design's own |S| (continuous K with the tone terms, the model's delay)
+    within 6 % (measured ≤ 2 %) where |S| > 0.1, and is notched at the tone (measured 0.011;
+    0.68 with R left out, as before)."""
+    from pms.learn import design_loop_response
+
+    d = pms.design_composite(
+        pms.PMSModel.paper(),
+        FS,
+        reference_hz=600.0,
+        variant="outer",
+        reject_tones_hz=[120.0],
+        feedback_options={"method": "mixsyn"},
+    )
+    assert d.variant == "outer" and d.inner_feedback is not None
+    f = np.array([30.0, 60.0, 110.0, 120.0, 130.0, 300.0, 600.0, 1000.0])
+    S = np.abs(design_loop_response(d, f)["S"])
+    ref = d.sensitivity(f)
+    big = ref > 0.1
+    np.testing.assert_allclose(S[big], ref[big], rtol=0.06)
+    assert S[3] < 0.05 and ref[3] < 0.05
+    # and the learning filter built on it meets its condition
+    lf = learning_filter(d, 2000, period=100, harmonic_hz=600.0)
+    assert lf.rho <= lf.rho_max + 1e-9 and np.max(lf.Q) > 0.5

@@ -15,7 +15,8 @@ trial (zero-padded, so the filters are non-causal with the trial as preview):
       T̂(z) = z^p · (P·FF + L₀·F) / (1 + L₀),   L₀ = k_h·P·K   (P the ZOH model, FF = Ĝ⁻¹F,
                                                                F the prefilter, p the preview)
 
-  (= z^p·F when P·FF = F, as the feed-forward design makes it). Where |T̂| is small (beyond F's
+  (= z^p·F when P·FF = F, as the feed-forward design makes it; an outer design's inner
+  feedback R, its tone terms into Γ̂⁻¹'s target, adds P·R to L₀). Where |T̂| is small (beyond F's
   band) L is capped: |Q·L| ≤ ``max_inverse_gain`` (3): nothing there to follow, and a
   command with content there costs volts through Ĝ⁻¹.
 - **Convergence condition** (monotone in the 2-norm of the correction error, for every
@@ -89,7 +90,8 @@ frequency, 1 at ``model_error_hz`` (default 1 kHz: two samples of delay at 20 kH
 differ by 0.6 there, and further modes sit at 1.5–5 kHz), 2 at high frequency. Pass the
 identification's W_m (a control.TransferFunction, stable, minimum-phase) instead when it exists.
 
-The command is clipped to the design's travel (r + c inside it), and the composite saturates u,
+The command is clipped to the design's travel (r + c inside it; rest, y = 0, counts as inside:
+:func:`command_limits`), and the composite saturates u,
 so u stays in [u_min, u_max]. Bad input raises :class:`pms.errors.InvalidArgument` naming what
 is wrong, before any state changes.
 """
@@ -111,10 +113,12 @@ __all__ = [
     "LearningFilter",
     "LearningResult",
     "closed_loop_trial",
+    "command_limits",
     "default_model_error",
     "learn",
     "learning_filter",
     "plot_learning",
+    "rms_spread",
 ]
 
 
@@ -144,7 +148,8 @@ def _filter_response(filt: Any, f_hz: np.ndarray, fs: float) -> np.ndarray:
 
 def _loop_parts(design: Any, f: np.ndarray, model: Any = None) -> dict[str, Any]:
     """The pieces of the design's loop at f: P (ZOH model), F, FF (what Γ̂⁻¹ is fed per µm of
-    r_cmd), L0 (the loop at the design's gain), z^p."""
+    r_cmd), L0 (the loop at the design's gain: k_h·P·K, or P·K in the inner variant, plus P·R
+    for an outer design's inner feedback R), z^p."""
     fs = float(design.fs)
     z = np.exp(2j * np.pi * f / fs)
     model = design.model if model is None else model
@@ -164,6 +169,13 @@ def _loop_parts(design: Any, f: np.ndarray, model: Any = None) -> dict[str, Any]
         L0 = P * K if design.variant == "inner" else float(design.k_h) * P * K
     else:
         L0 = np.zeros_like(F)
+    R = getattr(design, "inner_feedback", None)
+    if R is not None:
+        # the outer variant's inner feedback (its resonant tone terms, µm/µm) adds into Γ̂⁻¹'s
+        # target, so it reaches y through Γ∘Γ̂⁻¹ = 1: u = Γ̂⁻¹(FF r + R e) + K e. Across the
+        # hysteresis sector it meets k/k_h like K's k (the loop scales of closed_loop_uncertainty,
+        # as design_composite checks its loop)
+        L0 = L0 + P * _filter_response(R, f, fs)
     return {"P": P, "F": F, "FF": FF, "L0": L0, "zp": z ** int(design.preview)}
 
 
@@ -454,6 +466,18 @@ def _running_mean(x: np.ndarray, w: int) -> np.ndarray:
 # --------------------------------------------------------------------------- the learner
 
 
+def command_limits(design: Any) -> tuple[float, float]:
+    """The range a learned command r + c is clipped to: the design's travel with the stage's
+    rest position y = 0 counted as inside, as :func:`pms.simulate_closed_loop` counts it.
+
+    A reference that leaves rest (the sine's lead-in from 0 µm) lies below an identified
+    travel starting at a few nm; clipped to that edge it steps at k = 0, and the sine's exact
+    F turns the step into a rail-to-rail start (|Ĝ⁻¹F| reaches 10⁴–10⁵ between the harmonics
+    on stages with two extra modes)."""
+    lo, hi = (float(v) for v in design.travel)
+    return min(lo, 0.0), hi
+
+
 def _signal(x: Any, name: str, n: int | None = None) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=float)
@@ -515,7 +539,7 @@ class IterativeLearning:
         self.scored = slice(n // 2, n) if scored is None else scored
         if not isinstance(self.scored, slice) or self.r[self.scored].size == 0:
             raise InvalidArgument(f"scored must be a non-empty slice of r, got {scored!r}")
-        lo, hi = (float(v) for v in design.travel)
+        lo, hi = command_limits(design)
         self.travel = (lo, hi)
         if self.target.min() < lo or self.target.max() > hi:
             raise InvalidArgument(
@@ -581,6 +605,7 @@ class IterativeLearning:
         self.correction = np.zeros(n)
         self.history: list[TrialRecord] = []
         self.rms: list[float] = []
+        self.rms_sigma: list[float] = []  # standard error of each trial's RMS (rms_spread)
         self.keep_history = keep_history
 
     @property
@@ -589,7 +614,7 @@ class IterativeLearning:
 
     @property
     def command(self) -> np.ndarray:
-        """The next command r + correction (inside the travel)."""
+        """The next command r + correction (inside the travel, rest included)."""
         return np.clip(self.r + self.correction, *self.travel)
 
     def gain_at(self, j: int) -> float:
@@ -721,6 +746,7 @@ class IterativeLearning:
             self._est = est
             self.estimate, self.q_used, self._scale, self._best = extra[:4]
         self.rms.append(rms)
+        self.rms_sigma.append(rms_spread(e[self.scored], P))
         if self.keep_history:
             self.history.append(TrialRecord(cmd, y, e, rms, g))
         return rms
@@ -741,6 +767,8 @@ class LearningResult:
     filter: LearningFilter
     history: list[TrialRecord] = field(repr=False)
     learner: IterativeLearning = field(repr=False)
+    #: the standard error of each trial's RMS (:func:`rms_spread`), µm
+    rms_sigma: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -753,13 +781,65 @@ class LearningResult:
         }
 
 
-def is_monotone(rms: list[float], *, after: int = 3, slack: float = 0.10) -> bool:
-    """After the first ``after`` trials, no trial more than ``slack`` above the best so far."""
+def rms_spread(e: Any, period: int | None = None, blocks: int = 5) -> float:
+    """The standard error (µm) of RMS(e) as an estimate of the trial's RMS: what reruns of one
+    command with fresh noise spread by.
+
+    e is cut into ``blocks`` (5) blocks of whole reference periods (``period`` samples; the
+    blocks then hold the same deterministic error and differ by the noise only); from the
+    spread s of their mean squares, σ_RMS = s/√B / (2·RMS). Blocks of 1000 samples (50 ms)
+    and more are longer than the noise's memory in the loop (the LVDT noise passes the feedback
+    to u, and the stage's hysteresis turns the dither into a true-y error with memory): on the
+    bench family's 0.5 s trials (scored half 5000 samples) the estimate was 0.8-1.6× the
+    standard deviation measured over 30 reruns of one command (two_modes_disturbed's raster
+    0.00023 / 0.00022 µm, paper sine600 0.00011 / 0.00010), shorter blocks overestimated it
+    (25 blocks of 200: 0.00032). Returns NaN when e holds fewer than 2 such blocks."""
+    e = np.asarray(e, dtype=float).reshape(-1)
+    p = 1 if period is None else max(1, int(period))
+    length = p * max(1, (e.size // int(blocks)) // p)
+    B = e.size // length
+    if B < 2:
+        return float("nan")
+    ms = np.mean(e[: B * length].reshape(B, length) ** 2, axis=1)
+    rms = float(np.sqrt(np.mean(ms)))
+    if rms == 0.0:
+        return 0.0
+    return float(np.std(ms, ddof=1) / np.sqrt(B) / (2.0 * rms))
+
+
+def is_monotone(
+    rms: list[float],
+    *,
+    after: int = 3,
+    slack: float = 0.10,
+    sigma: list[float] | None = None,
+    k: float = 3.0,
+) -> bool:
+    """After the first ``after`` trials, no trial more than ``slack`` above the best so far.
+
+    With ``sigma`` (the standard error of each trial's RMS, :func:`rms_spread`) the check is
+    the noise-aware form: no trial more than ``slack`` above the best so far by more than
+    ``k`` standard errors of the difference, v_j − (1 + slack)·best > k·√(σ_j² + σ_best²), σ
+    pooled over the trials (σ_i = s·v_i, s the RMS of σ_i/v_i). At the LVDT floor a trial's
+    RMS is mostly the noise and one command's reruns spread by ±2-5 %; the best so far is the
+    least of many such draws, so the plain 10 % rule then fails on noise alone
+    (two_modes_disturbed's raster, one command rerun 20 times: best-so-far ratio up to 1.096)."""
+    if sigma is not None:
+        v = np.asarray(rms, dtype=float)
+        sg = np.asarray(sigma, dtype=float)
+        if sg.shape != v.shape:
+            raise InvalidArgument(f"sigma has {sg.size} values for {v.size} trials")
+        ok = np.isfinite(sg) & (v > 0)
+        s = float(np.sqrt(np.mean((sg[ok] / v[ok]) ** 2))) if np.any(ok) else 0.0
     best = np.inf
-    for j, v in enumerate(rms):
-        if j >= after and v > (1 + slack) * best:
-            return False
-        best = min(best, v)
+    for j, x in enumerate(rms):
+        if j >= after:
+            allow = (1 + slack) * best
+            if sigma is not None:
+                allow += k * s * np.hypot(x, best)
+            if x > allow:
+                return False
+        best = min(best, x)
     return True
 
 
@@ -813,6 +893,7 @@ def learn(
         filter=ilc.filter,
         history=ilc.history,
         learner=ilc,
+        rms_sigma=list(ilc.rms_sigma),
     )
 
 
