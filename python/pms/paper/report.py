@@ -74,6 +74,7 @@ def learning_table_rows(rows: list[dict[str, Any]]) -> list[list[str]]:
                 else ("met" if v <= tgt else "**missed**") + f" (≤ {tgt:g})",
                 _fmt(len(r.get("rms_um", ()))),
                 _fmt(r.get("monotone")),
+                _fmt(r.get("monotone_noise")),
                 _fmt(r.get("u_in_range")),
                 _fmt(r.get("rho")),
             ]
@@ -89,7 +90,8 @@ LEARNING_HEADER = [
     "validated, true y (µm)",
     "target",
     "trials",
-    "monotone",
+    "monotone (10 %)",
+    "monotone (10 %, beyond 3σ of noise)",
     "u in range",
     "ρ",
 ]
