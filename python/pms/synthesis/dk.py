@@ -19,7 +19,7 @@ from scipy.optimize import least_squares
 
 from pms.errors import DesignInfeasible
 
-from .hinf import _try, as_statespace, hinf, lft_lower
+from .hinf import HinfResult, _try, as_statespace, hinf, lft_lower
 from .mu import _index_maps, _scaled, check_blocks, mu_upper_bound
 
 __all__ = [
@@ -396,6 +396,7 @@ def dk_iteration(
     max_seconds: float | None = None,
     polish: bool = False,
     polish_rounds: int = 1,
+    reject_tol: float = 0.02,
 ) -> DKResult:
     """µ-synthesis by D-K iteration.
 
@@ -437,7 +438,20 @@ def dk_iteration(
         Applied to each synthesised controller before the µ analysis (e.g. order reduction):
         the D-scales are then those of the post-processed loop, and the best post-processed
         controller is returned. A post-processed controller that does not stabilise the loop
-        counts as µ = inf.
+        counts as µ = inf (and its K step is rejected, below).
+    reject_tol : float ≥ 0
+        No K step is accepted that is worse than the bound it was computed for. The bound of a
+        candidate scaling D is max σ̄(D M D⁻¹) over the grid of the current loop M: the current
+        K is a controller with that scaled peak, so γ_opt of the scaled plant is at most about
+        that. A K step whose scaled closed loop has ‖D F_l(P, K) D⁻¹‖∞ (AB13DD) above
+        bound·(1 + reject_tol) has failed numerically (on the identified delay_2_mode member
+        SB10AD's controllers for a scaling with lightly damped zeros failed the norm check
+        down to γ = 440 where the bound was 1.70, and the γ-440 controller's scaled norm was
+        11.0) and is rejected; so is a K whose µ over the grid (after ``post``) exceeds the
+        bound of its step. When every candidate of a D step is rejected (or infeasible), the D
+        step falls back on fits of lower order, down to constant scales, and when those fail
+        too the iteration stops with the last accepted K. The history says which step was
+        rejected and why (``rejected``, ``k_rejected``).
 
     Each iteration: the K step (above); µ of F_l(P, K) and its optimal scales d_i(ω); the D fit
     (log-magnitude, weighted by (µ/µ_peak)², each scale's order the smallest that meets
@@ -467,7 +481,14 @@ def dk_iteration(
     gained, after − mu_peak what the rational fit loses against the optimal scales),
     ``fit_fallback``, ``order`` (controller states), ``d_orders`` (of the next scaling),
     ``step`` (how the next scaling was chosen: "fit", "fit x2", "gradient", …),
-    ``next_gamma`` (γ of the next K step), ``best_mu``, ``seconds`` and ``elapsed``.
+    ``next_gamma`` (γ of the next K step), ``norm`` / ``next_norm`` (the scaled closed
+    loop's ‖·‖∞ of this / the next K step: γ is the level of the bisection, which controllers
+    failing SB10AD's check push above the norm), ``next_bound`` (the bound the next K step
+    met), ``rejected`` (one dict per rejected candidate: ``step``, ``gamma``, ``norm``,
+    ``bound``, ``d_orders``), ``k_rejected`` (None, or why this iteration's K was rejected by
+    the µ check; the D step then starts again from the last accepted K, at a lower D order),
+    ``best_mu``, ``seconds`` and ``elapsed``. The fallback steps are named "fallback: D order
+    ≤ k" and "fallback: constant D".
     """
     t_start = time.perf_counter()
     P = as_statespace(P)
@@ -478,7 +499,7 @@ def dk_iteration(
         raise ValueError(f"d_order must be a non-negative integer, got {d_order!r}")
     if not isinstance(patience, (int, np.integer)) or patience < 1:
         raise ValueError(f"patience must be a positive integer, got {patience!r}")
-    for v, nm in ((stall_tol, "stall_tol"), (fit_tol, "fit_tol")):
+    for v, nm in ((stall_tol, "stall_tol"), (fit_tol, "fit_tol"), (reject_tol, "reject_tol")):
         if not (np.isfinite(v) and v >= 0):
             raise ValueError(f"{nm} must be a finite number ≥ 0, got {v!r}")
     if not (np.isfinite(gamma_tol) and 0 < gamma_tol < 1):
@@ -492,15 +513,80 @@ def dk_iteration(
         raise ValueError(f"P with nmeas = {nmeas}, ncon = {ncon} has no exogenous channels")
     blocks = check_blocks(blocks, nz, nw)
     nb = len(blocks)
-    ks = _KStep(P, blocks, nmeas, ncon, gamma_rel, gamma_tol)
+    ks = _KStep(P, blocks, nmeas, ncon, gamma_rel, gamma_tol, w, reject_tol)
+    state = {"alpha": 0.1}  # gradient step length in θ (log-frequency / log-gain units), adapted
+
+    def d_step(base, cap, it):
+        """The D step from the analysis ``base`` of an accepted K, every D-scale's order ≤ cap:
+        (the next K step as a _Cand or None, the fitted scaling's bound, the rejected steps)."""
+        M, mu, d, fits, res = base["M"], base["mu"], base["d"], base["fits"], base["res"]
+        ks.rejected = []
+        weight = _fit_weight(mu)
+        fitted = _fit_all(w, d, weight, cap, fit_tol)
+        bound_after = _bound(M, fitted, blocks, w)
+        tried = {tuple(f.order for f in fitted[:-1])}
+        cand = ks.consider(None, "fit", fitted, M)
+        # the check: the fitted scaling must lower the bound γ the current K was built for;
+        # if not, refit at the cap order (no tolerance), else fall back (below)
+        if (cand is None or cand.res.gamma >= res.gamma) and any(
+            f.order < cap for f in fitted[:-1]
+        ):
+            capped = _fit_all(w, d, weight, cap, 0.0)
+            tried.add(tuple(f.order for f in capped[:-1]))
+            cand = ks.consider(cand, "fit (order cap)", capped, M)
+        if (
+            search
+            and it > 1
+            and all(f.theta is not None for f in fits)
+            and all(f.order <= cap for f in fits)
+        ):
+            # the D-K step in the current scaling's parameters θ, extrapolated while it helps
+            steps = [_refit_same_order(w, d[:, i], weight, fits[i]) for i in range(nb - 1)]
+            for a in (1.0, 2.0, 4.0):
+                fs = [
+                    ScaleFit.from_theta(np.clip(f.theta + a * (t - f.theta), lb, ub), f.order)
+                    for f, (t, (lb, ub)) in zip(fits[:-1], steps)
+                ]
+                name = "fit (same order)" if a == 1 else f"fit x{a:g}"
+                new_cand = ks.consider(cand, name, fs + [fits[-1]], M)
+                improved = new_cand is not cand
+                cand = new_cand
+                if a > 1 and not improved:
+                    break
+            # a step down the envelope gradient of γ_opt in θ
+            grads = _envelope_gradient(M, fits, blocks, w)
+            gnorm = np.sqrt(sum(float(g @ g) for g in grads))
+            if gnorm > 0:
+                fs = []
+                for f, g in zip(fits[:-1], grads):
+                    lb, ub = _bounds(f.order, np.log(w.min() / 100), np.log(w.max() * 100))
+                    th = np.clip(f.theta - state["alpha"] * g / gnorm, lb, ub)
+                    fs.append(ScaleFit.from_theta(th, f.order))
+                new_cand = ks.consider(cand, "gradient", fs + [fits[-1]], M)
+                state["alpha"] *= 2.0 if new_cand is not cand else 0.5
+                cand = new_cand
+        # no acceptable K step (each rejected or infeasible): fall back on lower D-scale
+        # orders, down to constant scales
+        for k in range(cap - 1, -1, -1):
+            if cand is not None:
+                break
+            lower = _fit_all(w, d, weight, k, fit_tol)
+            key = tuple(f.order for f in lower[:-1])
+            if key in tried:
+                continue
+            tried.add(key)
+            name = "fallback: constant D" if k == 0 else f"fallback: D order ≤ {k}"
+            cand = ks.consider(None, name, lower, M)
+        return cand, bound_after, list(ks.rejected)
 
     history: list[dict] = []
     best: DKResult | None = None
     best_mu: list[float] = []
     fits = [ScaleFit.constant(1.0) for _ in range(nb)]
     res = hinf(P, nmeas, ncon, gamma_rel=gamma_rel, rtol=gamma_tol)
-    alpha = 0.1  # gradient step length in θ (log-frequency / log-gain units), adapted
     d_prev = None
+    accepted = None  # the analysis of the last accepted K (the base of a fallback)
+    cur = None  # the _Cand whose K step gave this iteration's K (None: the unscaled first)
     stop_reason = "max_iter"
     final = False  # the stall rule fired with a better K pending: evaluate it, then stop
     for it in range(1, max_iter + 1):
@@ -509,28 +595,38 @@ def dk_iteration(
         cl = lft_lower(P, K, nmeas, ncon)
         M = freqresp(cl, w)
         mu, d = mu_upper_bound(M, blocks, d0=d_prev if nb > 2 else None)
-        d_prev = d
         peak = float(mu.max())
         if cl.nstates and np.max(np.linalg.eigvals(np.asarray(cl.A)).real) >= 0:
             if best is None:
                 raise DesignInfeasible("post(K) does not stabilise the loop in the first iteration")
             peak = np.inf
-        if best is None or peak < best.mu_peak:
-            best = DKResult(
-                K=K,
-                mu_peak=peak,
-                gamma=res.gamma,
-                mu=mu,
-                d_scales=d,
-                fits=fits,
-                history=history,
-                iterates=best.iterates if best is not None else [],
-            )
-        best.iterates.append((peak, K, res.gamma))
+        # the µ check of the K step: µ of its loop is at most the scaled norm it achieved, so
+        # only a post-processed (or unstable) K can exceed the bound of its scaling; a K with
+        # a µ above that bound or above the last accepted K's is not accepted, and the D step
+        # falls back from the last accepted K's analysis
+        limit = np.inf
+        if cur is not None:
+            limit = min(cur.bound, float(accepted["mu"].max())) * (1 + reject_tol)
+        rejected_k = not peak <= limit
+        if not rejected_k:
+            d_prev = d
+            if best is None or peak < best.mu_peak:
+                best = DKResult(
+                    K=K,
+                    mu_peak=peak,
+                    gamma=res.gamma,
+                    mu=mu,
+                    d_scales=d,
+                    fits=fits,
+                    history=history,
+                    iterates=best.iterates if best is not None else [],
+                )
+            best.iterates.append((peak, K, res.gamma))
         entry = {
             "iteration": it,
             "gamma": res.gamma,
             "gamma_opt": res.gamma_opt,
+            "norm": res.norm,
             "mu_peak": peak,
             "order": K.nstates,
             "bound_before": _bound(M, fits, blocks, w),
@@ -539,59 +635,41 @@ def dk_iteration(
             "d_orders": [f.order for f in fits[:-1]],
             "step": "none",
             "next_gamma": np.nan,
+            "next_norm": np.nan,
+            "next_bound": np.nan,
+            "rejected": [],
+            "k_rejected": None,
         }
+        if rejected_k:
+            prev_mu = float(accepted["mu"].max())
+            entry["k_rejected"] = f"µ {peak:.4g} of the K step '{cur.name}' exceeds " + (
+                f"the bound {cur.bound:.4g} of its scaling"
+                if cur.bound <= prev_mu
+                else f"the last accepted K's µ {prev_mu:.4g}"
+            )
+            base, cap = accepted, max(f.order for f in cur.fits[:-1]) - 1
+        else:
+            base, cap = {"M": M, "mu": mu, "d": d, "fits": fits, "res": res}, d_order
         new = None
         if final:
             entry["step"] = "final"
-        elif nb > 1 and np.isfinite(peak):
-            # D step: fit each block's scale (the last is the reference, d = 1), then choose
-            # the next scaling among the candidates by γ_opt of its K step
-            weight = _fit_weight(mu)
-            fitted = _fit_all(w, d, weight, d_order, fit_tol)
-            entry["bound_after"] = _bound(M, fitted, blocks, w)
-            cand = ks.consider(None, "fit", fitted)
-            # the check: the fitted scaling must lower the bound γ the current K was built for;
-            # if not, refit at the cap order (no tolerance), else fall back (below)
-            if (cand is None or cand[2].gamma >= res.gamma) and any(
-                f.order < d_order for f in fitted[:-1]
-            ):
-                cand = ks.consider(cand, "fit (order cap)", _fit_all(w, d, weight, d_order, 0.0))
-            if search and it > 1 and all(f.theta is not None for f in fits):
-                # the D-K step in the current scaling's parameters θ, extrapolated while it helps
-                steps = [_refit_same_order(w, d[:, i], weight, fits[i]) for i in range(nb - 1)]
-                for a in (1.0, 2.0, 4.0):
-                    fs = [
-                        ScaleFit.from_theta(np.clip(f.theta + a * (t - f.theta), lb, ub), f.order)
-                        for f, (t, (lb, ub)) in zip(fits[:-1], steps)
-                    ]
-                    name = "fit (same order)" if a == 1 else f"fit x{a:g}"
-                    new_cand = ks.consider(cand, name, fs + [fits[-1]])
-                    improved = new_cand is not cand
-                    cand = new_cand
-                    if a > 1 and not improved:
-                        break
-                # a step down the envelope gradient of γ_opt in θ
-                grads = _envelope_gradient(M, fits, blocks, w)
-                gnorm = np.sqrt(sum(float(g @ g) for g in grads))
-                if gnorm > 0:
-                    fs = []
-                    for f, g in zip(fits[:-1], grads):
-                        lb, ub = _bounds(f.order, np.log(w.min() / 100), np.log(w.max() * 100))
-                        th = np.clip(f.theta - alpha * g / gnorm, lb, ub)
-                        fs.append(ScaleFit.from_theta(th, f.order))
-                    new_cand = ks.consider(cand, "gradient", fs + [fits[-1]])
-                    alpha = alpha * 2.0 if new_cand is not cand else alpha / 2.0
-                    cand = new_cand
-            new = cand
+        elif nb > 1 and np.isfinite(base["mu"].max()) and cap >= 0:
+            new, entry["bound_after"], entry["rejected"] = d_step(base, cap, it)
             if new is not None:
                 entry.update(
-                    d_orders=[f.order for f in new[1][:-1]],
-                    step=new[0],
-                    next_gamma=new[2].gamma,
-                    fit_fallback=new[2].gamma >= res.gamma,
+                    d_orders=[f.order for f in new.fits[:-1]],
+                    step=new.name,
+                    next_gamma=new.res.gamma,
+                    next_norm=new.res.norm,
+                    next_bound=new.bound,
+                    fit_fallback=new.res.gamma >= base["res"].gamma,
                 )
             else:
                 entry["step"] = "failed"
+        elif rejected_k:
+            entry["step"] = "failed"
+        if not rejected_k:
+            accepted = base
         # the stall rule sees the next K step's γ too: µ of that loop is at most γ
         prospective = min(best.mu_peak, entry["next_gamma"]) if new is not None else best.mu_peak
         best_mu.append(prospective)
@@ -599,11 +677,18 @@ def dk_iteration(
         entry.update(best_mu=best.mu_peak, seconds=seconds, elapsed=time.perf_counter() - t_start)
         history.append(entry)
         if progress:
+            why = "".join(
+                f"; rejected {r['step']} (‖DF_lD⁻¹‖∞ {r['norm']:.4g} > bound {r['bound']:.4g},"
+                f" γ {r['gamma']:.4g})"
+                for r in entry["rejected"]
+            )
+            if entry["k_rejected"]:
+                why = f"; K rejected: {entry['k_rejected']}" + why
             print(
                 f"D-K {it:2d}: gamma = {res.gamma:.4f}  mu_peak = {peak:.4f}  "
                 f"K order = {K.nstates:2d}  bound with fitted D {entry['bound_after']:.4f}  "
                 f"next: {entry['step']}, D orders {entry['d_orders']}, "
-                f"gamma {entry['next_gamma']:.4f}  ({seconds:.2f} s)",
+                f"gamma {entry['next_gamma']:.4f}{why}  ({seconds:.2f} s)",
                 flush=True,
             )
         if final:
@@ -612,14 +697,19 @@ def dk_iteration(
             if it > 1:
                 stop_reason = "single block: µ = σ̄, there is no scaling to improve"
                 break
-            new = ("none", fits, ks.step(fits, res.gamma_opt))
+            new = _Cand("none", fits, ks.step(fits, res.gamma_opt), np.inf)
         if stall_stop(best_mu, stall_tol=stall_tol, patience=patience):
             stop_reason = f"stall: best µ gained < {stall_tol:g} in {patience} iterations"
-            if new is None or new[2].gamma >= best.mu_peak or it == max_iter:
+            if new is None or new.res.gamma >= best.mu_peak or it == max_iter:
                 break
             final = True  # its µ is at most its γ < the best µ: worth one more analysis
         if new is None:
-            stop_reason = "no candidate scaling gave an H∞ controller"
+            stop_reason = (
+                "every K step was rejected (its scaled norm or µ above the bound of its "
+                "scaling) or infeasible, down to constant D: the last accepted K is kept"
+                if entry["rejected"] or rejected_k
+                else "no candidate scaling gave an H∞ controller"
+            )
             break
         if (
             it < max_iter
@@ -628,7 +718,7 @@ def dk_iteration(
         ):
             stop_reason = f"time limit {max_seconds:g} s"
             break
-        fits, res = new[1], new[2]
+        fits, res, cur = new.fits, new.res, new
     best.iterations = len(history)  # D-K iterations (the polish entry is not one)
     if polish and np.isfinite(best.mu_peak) and best.K.nstates:
         _polish_best(best, P, blocks, w, nmeas, ncon, polish_rounds, t_start, progress)
@@ -638,12 +728,26 @@ def dk_iteration(
     return best
 
 
+@dataclass(frozen=True)
+class _Cand:
+    """A candidate K step: its name, the scaling, its HinfResult and the bound it must meet
+    (max σ̄(D M D⁻¹) over the grid of the incumbent K's loop in that scaling: the incumbent is
+    a controller with that scaled peak, so an H∞ step that does worse has failed)."""
+
+    name: str
+    fits: list
+    res: HinfResult
+    bound: float
+
+
 class _KStep:
     """The K step (H∞ on the scaled plant) and the comparison of candidate scalings by γ."""
 
-    def __init__(self, P, blocks, nmeas, ncon, gamma_rel, gamma_tol):
+    def __init__(self, P, blocks, nmeas, ncon, gamma_rel, gamma_tol, w, reject_tol):
         self.P, self.blocks, self.nmeas, self.ncon = P, blocks, nmeas, ncon
         self.gamma_rel, self.gamma_tol = gamma_rel, gamma_tol
+        self.w, self.reject_tol = w, reject_tol
+        self.rejected: list[dict] = []
 
     def step(self, fits, hint=None):
         Pd = _scale_plant(self.P, fits, self.blocks, self.nmeas, self.ncon)
@@ -656,19 +760,33 @@ class _KStep:
             gamma_hint=hint,
         )
 
-    def consider(self, cand, name, fits):
-        """(name, fits, HinfResult) of the better of ``cand`` and this scaling; a scaling that
-        is infeasible at the incumbent's γ_opt is rejected with one SB10AD call."""
+    def consider(self, cand, name, fits, M):
+        """The better (smaller γ) of ``cand`` and the K step of this scaling; a scaling that is
+        infeasible at the incumbent's γ_opt is dismissed with one SB10AD call, and a K step
+        whose scaled closed loop ‖D F_l(P, K) D⁻¹‖∞ exceeds the bound of the scaling (the
+        current loop M in it) by more than ``reject_tol`` is rejected and logged."""
+        bound = _bound(M, fits, self.blocks, self.w)
         try:
             if cand is not None:
                 Pd = _scale_plant(self.P, fits, self.blocks, self.nmeas, self.ncon)
-                if _try(Pd, self.nmeas, self.ncon, cand[2].gamma_opt) is None:
+                if _try(Pd, self.nmeas, self.ncon, cand.res.gamma_opt) is None:
                     return cand
-            r = self.step(fits, None if cand is None else cand[2].gamma_opt)
+            r = self.step(fits, None if cand is None else cand.res.gamma_opt)
         except ValueError:
             return cand
-        if cand is None or r.gamma < cand[2].gamma:
-            return (name, fits, r)
+        if not r.norm <= bound * (1.0 + self.reject_tol):
+            self.rejected.append(
+                {
+                    "step": name,
+                    "gamma": r.gamma,
+                    "norm": r.norm,
+                    "bound": bound,
+                    "d_orders": [f.order for f in fits[:-1]],
+                }
+            )
+            return cand
+        if cand is None or r.gamma < cand.res.gamma:
+            return _Cand(name, fits, r, bound)
         return cand
 
 

@@ -53,7 +53,9 @@ class HinfResult:
 
     K : controller (u = K y), CL : closed loop w → z, gamma : ‖CL‖∞ bound the controller was built
     for (gamma_rel·gamma_opt), gamma_opt : the bracketed optimum, rcond : SB10AD's reciprocal
-    condition numbers (control/measurement transformations, X and Y Riccati equations).
+    condition numbers (control/measurement transformations, X and Y Riccati equations), norm :
+    ‖CL‖∞ that K achieves (AB13DD, the check below: ≤ gamma·(1 + 1e-3); far below gamma when
+    controllers failing the check pushed the γ search up).
     """
 
     K: control.StateSpace
@@ -61,6 +63,7 @@ class HinfResult:
     gamma: float
     gamma_opt: float
     rcond: np.ndarray
+    norm: float = float("nan")
 
 
 def as_statespace(sys, name: str = "P") -> control.StateSpace:
@@ -106,7 +109,7 @@ def _check_partition(P, nmeas, ncon):
 
 
 def _try(P, nmeas, ncon, gamma):
-    """SB10AD in suboptimal mode at one γ: (K, CL, rcond) or None when γ is infeasible."""
+    """SB10AD in suboptimal mode at one γ: (K, CL, rcond, ‖CL‖∞) or None when γ is infeasible."""
     n, m, p = P.nstates, P.ninputs, P.noutputs
     try:
         out = sb10ad(n, m, p, ncon, nmeas, gamma, P.A, P.B, P.C, P.D, job=4)
@@ -130,9 +133,10 @@ def _try(P, nmeas, ncon, gamma):
     Acl = np.asarray(CL.A, float)
     if Acl.size and np.max(np.linalg.eigvals(Acl).real) >= 0:
         return None
-    if hinf_norm(Acl, CL.B, CL.C, CL.D) > gamma * (1.0 + _NORM_TOL):
+    norm = hinf_norm(Acl, CL.B, CL.C, CL.D)
+    if norm > gamma * (1.0 + _NORM_TOL):
         return None  # not a γ controller: treat γ as too small
-    return (K, CL, rcond)
+    return (K, CL, rcond, norm)
 
 
 #: relative slack of the ‖F_l(P, K)‖∞ ≤ γ check of every SB10AD controller
@@ -204,9 +208,14 @@ def hinf(
     if sol is None:  # cannot happen for gamma ≥ hi unless SB10AD is numerically marginal
         gamma = hi
         sol = _try(P, nmeas, ncon, gamma)
-    K, CL, rcond = sol
+    K, CL, rcond, norm = sol
     return HinfResult(
-        K=K, CL=CL, gamma=float(gamma), gamma_opt=float(gamma_opt), rcond=np.asarray(rcond)
+        K=K,
+        CL=CL,
+        gamma=float(gamma),
+        gamma_opt=float(gamma_opt),
+        rcond=np.asarray(rcond),
+        norm=float(norm),
     )
 
 
