@@ -88,3 +88,22 @@ def test_reject_tol_bad_input(plant):
         _dk(plant, reject_tol=-0.1)
     with pytest.raises(ValueError, match="reject_tol"):
         _dk(plant, reject_tol=float("nan"))
+
+
+def test_last_resort_is_the_failed_step_with_the_lower_mu():
+    """The 600 Hz reference-aware cover plant of the same member (21 states): SB10AD passes the
+    norm check for no γ below ≈ 10 here, so every K step of the first D step fails its bound
+    (constant D included). The last resort is the failed step whose loop has the lowest µ, taken
+    because that µ is below the current K's (measured 2.000 → 1.661; stopping would keep 2.000)."""
+    P = pms.load(Path(__file__).parent / "data" / "delay_2_mode_cover_plant_600hz.json")
+    w = np.sort(np.append(OMEGA, 2 * np.pi * 600.0 * np.linspace(0.9, 1.1, 21)))
+    res = dk_iteration(
+        P, nmeas=1, ncon=1, blocks=BLOCKS, omega=w, d_order=2, max_iter=2, progress=False
+    )
+    first, second = res.history
+    assert first["mu_peak"] == pytest.approx(2.000, abs=0.01)
+    assert "failed its bound" in first["step"]
+    assert all(r["norm"] > r["bound"] * 1.02 for r in first["rejected"])
+    chosen = min(first["rejected"], key=lambda r: r["mu"])
+    assert second["mu_peak"] == pytest.approx(chosen["mu"], rel=1e-6)
+    assert second["mu_peak"] < 0.9 * first["mu_peak"]

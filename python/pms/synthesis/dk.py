@@ -449,8 +449,10 @@ def dk_iteration(
         down to γ = 440 where the bound was 1.70, and the γ-440 controller's scaled norm was
         11.0) and is rejected; so is a K whose µ over the grid (after ``post``) exceeds the
         bound of its step. When every candidate of a D step is rejected (or infeasible), the D
-        step falls back on fits of lower order, down to constant scales, and when those fail
-        too the iteration stops with the last accepted K. The history says which step was
+        step falls back on fits of lower order, down to constant scales; when those fail too,
+        the rejected step whose loop has the lowest µ over the grid is taken if that µ is
+        below the current K's (named "… (failed its bound; µ a < b)"), else the iteration
+        stops with the last accepted K. The history says which step was
         rejected and why (``rejected``, ``k_rejected``).
 
     Each iteration: the K step (above); µ of F_l(P, K) and its optimal scales d_i(ω); the D fit
@@ -485,7 +487,7 @@ def dk_iteration(
     loop's ‖·‖∞ of this / the next K step: γ is the level of the bisection, which controllers
     failing SB10AD's check push above the norm), ``next_bound`` (the bound the next K step
     met), ``rejected`` (one dict per rejected candidate: ``step``, ``gamma``, ``norm``,
-    ``bound``, ``d_orders``), ``k_rejected`` (None, or why this iteration's K was rejected by
+    ``bound``, ``d_orders``, and ``mu`` when the last resort evaluated it), ``k_rejected`` (None, or why this iteration's K was rejected by
     the µ check; the D step then starts again from the last accepted K, at a lower D order),
     ``best_mu``, ``seconds`` and ``elapsed``. The fallback steps are named "fallback: D order
     ≤ k" and "fallback: constant D".
@@ -520,7 +522,7 @@ def dk_iteration(
         """The D step from the analysis ``base`` of an accepted K, every D-scale's order ≤ cap:
         (the next K step as a _Cand or None, the fitted scaling's bound, the rejected steps)."""
         M, mu, d, fits, res = base["M"], base["mu"], base["d"], base["fits"], base["res"]
-        ks.rejected = []
+        ks.rejected, ks.failed = [], []
         weight = _fit_weight(mu)
         fitted = _fit_all(w, d, weight, cap, fit_tol)
         bound_after = _bound(M, fitted, blocks, w)
@@ -577,6 +579,19 @@ def dk_iteration(
             tried.add(key)
             name = "fallback: constant D" if k == 0 else f"fallback: D order ≤ {k}"
             cand = ks.consider(None, name, lower, M)
+        if cand is None and ks.failed:
+            # every K step failed its bound: the last resort is the failed step whose loop
+            # has the lowest µ on the grid, taken only if that µ is below the current K's
+            # (SB10AD on the 600 Hz reference weight's plants: no γ below ≈ 10 passes the
+            # check, yet those controllers lower µ)
+            mu_now = float(mu.max())
+            for c, r in zip(ks.failed, ks.rejected):
+                r["mu"] = _loop_mu(P, c.res.K, blocks, w, nmeas, ncon)
+            i = int(np.argmin([r["mu"] for r in ks.rejected]))
+            if ks.rejected[i]["mu"] < mu_now:
+                c = ks.failed[i]
+                name = f"{c.name} (failed its bound; µ {ks.rejected[i]['mu']:.4g} < {mu_now:.4g})"
+                cand = _Cand(name, c.fits, c.res, c.bound)
         return cand, bound_after, list(ks.rejected)
 
     history: list[dict] = []
@@ -748,6 +763,7 @@ class _KStep:
         self.gamma_rel, self.gamma_tol = gamma_rel, gamma_tol
         self.w, self.reject_tol = w, reject_tol
         self.rejected: list[dict] = []
+        self.failed: list[_Cand] = []  # the rejected steps, in the order of ``rejected``
 
     def step(self, fits, hint=None):
         Pd = _scale_plant(self.P, fits, self.blocks, self.nmeas, self.ncon)
@@ -784,10 +800,19 @@ class _KStep:
                     "d_orders": [f.order for f in fits[:-1]],
                 }
             )
+            self.failed.append(_Cand(name, fits, r, bound))
             return cand
         if cand is None or r.gamma < cand.res.gamma:
             return _Cand(name, fits, r, bound)
         return cand
+
+
+def _loop_mu(P, K, blocks, w, nmeas, ncon):
+    """µ peak of F_l(P, K) over the grid (inf for an unstable loop)."""
+    cl = lft_lower(P, K, nmeas, ncon)
+    if cl.nstates and np.max(np.linalg.eigvals(np.asarray(cl.A)).real) >= 0:
+        return float("inf")
+    return float(mu_upper_bound(freqresp(cl, w), blocks)[0].max())
 
 
 def _fit_all(w, d, weight, d_order, tol):
