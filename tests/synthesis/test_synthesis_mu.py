@@ -119,3 +119,17 @@ def test_bad_input():
         mu_upper_bound(M, [(0, 1), (2, 1)])
     with pytest.raises(ValueError, match="empty"):
         mu_upper_bound(M, [])
+
+
+def test_decoupled_blocks_do_not_break_the_three_block_search():
+    """Only block 1 → block 3 and block 2 → block 3 couplings, 1e8–1e11 in size: the optimal
+    scales run off to ±∞ (true µ = 0), and BFGS's line search probed log-scales where e^x
+    overflowed, so the SVD did not converge (LinAlgError in the structure polish of the
+    identified two_modes_disturbed 20 Hz design). The log-scales are clipped at ±30: the bound
+    is then tiny next to σ̄ (measured 0.080 against 8.6e11)."""
+    M = np.zeros((1, 4, 5), complex)
+    M[0, 0, 2:] = [4.81e11, 5.50e11j, -4.46e11]
+    M[0, 1, 2:] = [1.42e8j, 4.68e8, 3.80e8]
+    mu, d = mu_upper_bound(M, [(1, 1), (1, 1), (3, 2)])
+    assert np.all(np.isfinite(d)) and np.all(d > 0)
+    assert mu[0] < 1e-10 * np.linalg.norm(M[0], 2)

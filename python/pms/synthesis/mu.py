@@ -164,7 +164,10 @@ def _minimise_general(Mk, row_blk, col_blk, nb, warm=None):
     ohe_c = np.eye(nb)[col_blk]
 
     def schatten(xf, t):
-        x = np.append(xf, 0.0)
+        # clipped: a BFGS line search can probe log-scales far beyond ±_XMAX, where e^x
+        # overflows and the SVD does not converge (identified two_modes_disturbed, 20 Hz
+        # design, structure polish: LinAlgError); beyond the clip a block is decoupled anyway
+        x = np.clip(np.append(xf, 0.0), -_XMAX, _XMAX)
         A = _scaled(Mk, x, row_blk, col_blk)
         U, s, Vh = np.linalg.svd(A)
         k = min(A.shape)
