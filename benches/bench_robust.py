@@ -48,7 +48,8 @@ REFERENCE_HZ = {"paper": None, "ref20": 20.0, "ref600": 600.0}
 #: wn = 1e-4, d weight 1, the sector for excursions ≥ 25 % (w_u = 0.290 on the paper model);
 #: every design ends with the polish on the true three-block structure (``structure_polish``).
 #: The reference term gain·2ζω_r s/(s² + 2ζω_r s + ω_r²) is added to w1 for the
-#: reference-aware designs. The 600 Hz design needs 8 states with the structure polish.
+#: reference-aware designs, with 5 (20 Hz) and 6 (600 Hz) states: the smallest orders that prove
+#: µ < 1 on the identified paper bench (4 states: 1.470 / 1.047).
 DESIGNS = {name: robust_design_options(ref) for name, ref in REFERENCE_HZ.items()}
 
 
@@ -65,8 +66,8 @@ def plain_options(name: str, order: int | None = None) -> dict:
     (the paper's w1, reference gain 25 / ζ 0.002): what reproduce(model_error=True) used before
     it took ROBUST_DESIGNS; the W_m is passed separately."""
     ref = REFERENCE_HZ[name]
-    base = {None: 4, 20.0: 7, 600.0: 8}
-    opts = {"method": "dk", "structure_polish": True, "order": base.get(ref, 4)}
+    opts = {"method": "dk", "structure_polish": True}
+    opts["order"] = robust_design_options(ref)["order"]
     if ref is not None:
         opts["reference_hz"] = ref
     if order is not None:

@@ -51,8 +51,11 @@ _ROBUST_REFERENCE: dict = {
 }
 ROBUST_DESIGNS: dict = {
     None: {"order": 4, **_ROBUST_COMMON},
-    20.0: {"reference_gain": 25.0, "reference_zeta": 0.002, "order": 7, **_ROBUST_REFERENCE},
-    600.0: {"reference_gain": 20.0, "reference_zeta": 0.001, "order": 8, **_ROBUST_REFERENCE},
+    # orders: the smallest that prove µ < 1 on the identified paper bench with its own W_m
+    # (benches/bench_robust.py --identified paper --order N; proof µ 20 Hz: 4 states 1.470,
+    # 5 0.756, 6 0.756, 7 0.668; 600 Hz: 4 1.047, 5 1.047, 6 0.753, 8 0.767)
+    20.0: {"reference_gain": 25.0, "reference_zeta": 0.002, "order": 5, **_ROBUST_REFERENCE},
+    600.0: {"reference_gain": 20.0, "reference_zeta": 0.001, "order": 6, **_ROBUST_REFERENCE},
 }
 
 
@@ -364,8 +367,9 @@ def design_feedback(
       performance against this weight is not reachable with ≤ 4 states: on the paper model
       with the stand-in W_m the reductions of K_full to 4 (600 Hz) or 4–5 (20 Hz) states do
       not stabilise the loop; proven (:data:`ROBUST_DESIGNS`, ``structure_polish``) are 20 Hz
-      with 7 states (stand-in µ 0.811; identified paper bench with its own W_m 0.789) and
-      600 Hz with 8 (0.940; 0.898). Discretise such a K with ``prewarp_hz`` =
+      with 7 states (stand-in µ 0.811) and 600 Hz with 8 (0.940); with the identified paper
+      bench's own W_m and the D-K that rejects failed K steps, 20 Hz with 5 states (0.756)
+      and 600 Hz with 6 (0.753), the orders shipped. Discretise such a K with ``prewarp_hz`` =
       reference_hz (Tustin moves 600 Hz by 2 Hz at 20 kHz otherwise, more than the band).
 
     The design uses ``model.G_ev()`` (no creep; the creep is a slow ≈10 % gain change with unity
