@@ -332,6 +332,11 @@ class CompositeController:
     inverse → feedback only; no feedback → feed-forward only. Anti-windup is conditional
     integration of K and of R. A NaN / inf passed to `step` holds the last u and latches `fault`.
 
+    `observer_model` (Ĝ with its delay, µm → µm, D = 0) and `observer_filter` (Q ≈ Ĝ⁻¹F_d)
+    add the internal-model channel: ŷ = Ĝ Γ̂(u) on the applied u (Γ̂ a copy of the hysteresis
+    inverse's forward memory; u itself without one), d̂ = y − ŷ, and Q d̂ subtracted beside
+    Ĝ⁻¹F r inside Γ̂⁻¹. Both or neither (pms.design.observer).
+
     u never leaves [u_min, u_max] and is never NaN; `step` allocates nothing.
     """
 
@@ -347,10 +352,13 @@ class CompositeController:
         inner: bool = False,
         anti_windup: bool = True,
         inner_feedback: SosFilter | StateSpaceFilter | ModalFilter | None = None,
+        observer_model: SosFilter | StateSpaceFilter | ModalFilter | None = None,
+        observer_filter: SosFilter | StateSpaceFilter | ModalFilter | None = None,
     ) -> None:
         """The controller from its blocks: F (`prefilter`), Ĝ⁻¹F (`inverse_filter`), Γ̂⁻¹
         (`hysteresis_inverse`), K (`feedback`) and R (`inner_feedback`, added into Γ̂⁻¹'s µm
-        target in either variant), saturating to [u_min, u_max] V."""
+        target in either variant), saturating to [u_min, u_max] V; optionally the
+        internal-model channel (`observer_model` Ĝ, `observer_filter` Q)."""
     def step(self, r: float, y: float) -> float:
         """One sample: reference r (µm) and measurement y (µm) → u (V). Non-finite r or y: the
         last u is held, no state moves and `fault` latches (until `reset`).
@@ -395,6 +403,15 @@ class CompositeController:
     @property
     def inner_feedback(self) -> SosFilter | StateSpaceFilter | ModalFilter | None:
         """The inner feedback R (a copy), or None."""
+    @property
+    def observer_model(self) -> SosFilter | StateSpaceFilter | ModalFilter | None:
+        """The internal-model channel's model Ĝ (a copy with its state), or None."""
+    @property
+    def observer_filter(self) -> SosFilter | StateSpaceFilter | ModalFilter | None:
+        """The internal-model channel's filter Q ≈ Ĝ⁻¹F_d (a copy), or None."""
+    @property
+    def disturbance(self) -> float:
+        """The channel's last disturbance estimate d̂ = y − ŷ (µm); 0 without a channel."""
 
 def closed_loop(
     plant: Plant,

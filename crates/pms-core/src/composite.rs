@@ -37,6 +37,17 @@
 //! glitch must not freeze the stage), but the flag stays set until [`Composite::reset`]. If the
 //! computed u itself is non-finite (overflow inside a block) the last safe u is also held and the
 //! flag set. u is never outside [u_min, u_max] and never NaN.
+//!
+//! **Internal-model channel** (optional, [`Composite::with_observer`], needs the `alloc`
+//! feature): a model Ĝ (delay included, strictly proper) runs on what was applied,
+//! v = Γ̂(u) (Γ̂ a forward Preisach model stepped on the clipped u, or u itself without Γ̂⁻¹),
+//! ŷ = Ĝ v, and the estimated output disturbance d̂ = y − ŷ goes through Q ≈ Ĝ⁻¹F_d (a
+//! causal stable inversion with its own smoothing F_d); c = Q d̂ is subtracted beside v_ff,
+//! inside Γ̂⁻¹ like R (into the feed-forward signal without Γ̂⁻¹). On an exact model an output
+//! disturbance d then leaves S_K · (1 − Ĝ Q) · d, the two sensitivities in series. Since Ĝ
+//! sees the clipped u, d̂ stays the true disturbance while u is saturated (no windup). A
+//! non-finite r or y still advances Ĝ (and Γ̂) with the held u, which the stage receives, so
+//! ŷ stays aligned with y; Q holds.
 use crate::lti::Lookahead;
 use crate::plant::{Plant, PlantError, Reset};
 use crate::Process;
@@ -72,6 +83,139 @@ impl CompositeConfig {
     }
 }
 
+/// The forward hysteresis model of the internal-model channel.
+#[cfg(feature = "alloc")]
+pub type ObserverForward = crate::preisach::Preisach;
+/// Without `alloc` there is no channel; the type only keeps [`Composite`]'s layout.
+#[cfg(not(feature = "alloc"))]
+pub type ObserverForward = core::convert::Infallible;
+
+/// The internal-model (disturbance-observer) channel: model `M` = Ĝ (v → ŷ, strictly proper,
+/// the delay included), filter `Q` ≈ Ĝ⁻¹F_d (d̂ → correction, µm), and the forward model Γ̂
+/// that turns the applied u into v (None: v = u, for a controller without Γ̂⁻¹).
+#[derive(Clone, Debug)]
+pub struct Observer<M, Q> {
+    model: M,
+    q: Q,
+    forward: Option<ObserverForward>,
+    d_hat: f64,
+    correction: f64,
+}
+
+/// Why [`Observer::new`] or [`Composite::with_observer`] refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObserverError {
+    /// The model Ĝ has direct feedthrough: ŷ[k] must be known before u[k].
+    NotStrictlyProper,
+    /// The controller has a Γ̂⁻¹ but the channel no forward model Γ̂ to map u back to µm
+    /// (or the other way round).
+    Forward,
+}
+
+impl ObserverError {
+    /// The parameter the error is about.
+    pub const fn param(&self) -> &'static str {
+        match self {
+            ObserverError::NotStrictlyProper => "observer_model",
+            ObserverError::Forward => "observer_forward",
+        }
+    }
+}
+
+impl core::fmt::Display for ObserverError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ObserverError::NotStrictlyProper => f.write_str(
+                "observer_model: the model must be strictly proper (D = 0): ŷ[k] is read before u[k]",
+            ),
+            ObserverError::Forward => f.write_str(
+                "observer_forward: a controller with a hysteresis inverse needs the forward model \
+                 Γ̂ in its observer (and one without needs none)",
+            ),
+        }
+    }
+}
+
+impl core::error::Error for ObserverError {}
+
+impl<M: Lookahead, Q: Process<f64>> Observer<M, Q> {
+    /// The channel at rest; fails if `model` has direct feedthrough.
+    pub fn new(model: M, q: Q, forward: Option<ObserverForward>) -> Result<Self, ObserverError> {
+        if model.feedthrough() != 0.0 {
+            return Err(ObserverError::NotStrictlyProper);
+        }
+        Ok(Observer {
+            model,
+            q,
+            forward,
+            d_hat: 0.0,
+            correction: 0.0,
+        })
+    }
+
+    /// The model Ĝ (with its current state).
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+    /// The filter Q ≈ Ĝ⁻¹F_d.
+    pub fn q(&self) -> &Q {
+        &self.q
+    }
+    /// The forward hysteresis model Γ̂, if any.
+    pub fn forward(&self) -> Option<&ObserverForward> {
+        self.forward.as_ref()
+    }
+    /// The last estimate d̂ = y − ŷ (µm).
+    pub fn disturbance(&self) -> f64 {
+        self.d_hat
+    }
+    /// The last correction c = Q d̂ (µm, subtracted beside v_ff).
+    pub fn correction(&self) -> f64 {
+        self.correction
+    }
+
+    /// ŷ[k] (depends only on inputs before k).
+    #[inline(always)]
+    fn predicted(&self) -> f64 {
+        self.model.peek(0.0)
+    }
+
+    /// The correction for measurement y: d̂ = y − ŷ, c = Q d̂ (advances Q).
+    #[inline(always)]
+    fn correct(&mut self, y: f64) -> f64 {
+        self.d_hat = y - self.predicted();
+        self.correction = self.q.process(self.d_hat);
+        self.correction
+    }
+
+    /// Advance Ĝ (and Γ̂) with the u the stage receives.
+    #[inline(always)]
+    fn applied(&mut self, u: f64) {
+        #[cfg(feature = "alloc")]
+        let v = match &mut self.forward {
+            Some(h) => h.process(u),
+            None => u,
+        };
+        #[cfg(not(feature = "alloc"))]
+        let v = u;
+        self.model.advance(v);
+    }
+}
+
+impl<M: Lookahead, Q: Process<f64> + Reset> Observer<M, Q> {
+    /// Back to rest.
+    pub fn reset(&mut self) {
+        Lookahead::reset(&mut self.model);
+        self.q.reset();
+        #[cfg(feature = "alloc")]
+        if let Some(h) = &mut self.forward {
+            h.reset();
+        }
+        self.d_hat = 0.0;
+        self.correction = 0.0;
+    }
+}
+
 /// The composite controller: prefilter `F`, feed-forward inverse `G` (Ĝ⁻¹F), hysteresis inverse
 /// `H` (Γ̂⁻¹), feedback `K` and inner feedback `R` (of the same type as K), each optional.
 #[derive(Clone, Debug)]
@@ -81,6 +225,7 @@ pub struct Composite<F, G, H, K> {
     hysteresis_inverse: Option<H>,
     feedback: Option<K>,
     inner_feedback: Option<K>,
+    observer: Option<Observer<K, G>>,
     cfg: CompositeConfig,
     fault: bool,
     u_last: f64,
@@ -111,6 +256,7 @@ where
             hysteresis_inverse,
             feedback,
             inner_feedback: None,
+            observer: None,
             cfg,
             fault: false,
             u_last: Self::safe_start(&cfg),
@@ -124,6 +270,27 @@ where
     pub fn with_inner_feedback(mut self, inner_feedback: Option<K>) -> Self {
         self.inner_feedback = inner_feedback;
         self
+    }
+
+    /// The same controller with the internal-model channel (module doc); `None` removes it.
+    /// Fails if the channel's forward model does not match the controller: a Γ̂⁻¹ needs a Γ̂
+    /// (u back to µm), no Γ̂⁻¹ needs none (the model then runs on u itself).
+    pub fn with_observer(
+        mut self,
+        observer: Option<Observer<K, G>>,
+    ) -> Result<Self, ObserverError> {
+        if let Some(o) = &observer {
+            if o.forward.is_some() != self.hysteresis_inverse.is_some() {
+                return Err(ObserverError::Forward);
+            }
+        }
+        self.observer = observer;
+        Ok(self)
+    }
+
+    /// The internal-model channel, if any (with its current state).
+    pub fn observer(&self) -> Option<&Observer<K, G>> {
+        self.observer.as_ref()
     }
 
     /// 0 V if it is inside the range, else the nearer limit.
@@ -178,6 +345,9 @@ where
     pub fn step(&mut self, r: f64, y: f64) -> f64 {
         if !(r.is_finite() && y.is_finite()) {
             self.fault = true;
+            if let Some(o) = &mut self.observer {
+                o.applied(self.u_last);
+            }
             return self.u_last;
         }
         let (lo, hi) = (self.cfg.u_min, self.cfg.u_max);
@@ -193,18 +363,20 @@ where
         };
         let e = r_f - y;
         let fb = self.feedback.as_ref().map_or(0.0, |k| k.peek(e));
+        // R's signal and the channel's correction enter together (into Γ̂⁻¹'s target)
         let fr = self.inner_feedback.as_ref().map_or(0.0, |k| k.peek(e));
+        let fc = fr - self.observer.as_mut().map_or(0.0, |o| o.correct(y));
         // raw: u before the limits; h_out: what Γ̂⁻¹ gave (R's signal passes through it)
         let (raw, h_out) = match (&mut self.hysteresis_inverse, self.cfg.inner) {
             (Some(h), true) => {
-                let v = h.process(v_ff + fb + fr);
+                let v = h.process(v_ff + fb + fc);
                 (v, v)
             }
             (Some(h), false) => {
-                let v = h.process(v_ff + fr);
+                let v = h.process(v_ff + fc);
                 (v + fb, v)
             }
-            (None, _) => (v_ff + fb + fr, 0.0),
+            (None, _) => (v_ff + fb + fc, 0.0),
         };
         let aw = self.cfg.anti_windup;
         let (h_lo, h_hi) = if self.hysteresis_inverse.is_some() {
@@ -235,9 +407,15 @@ where
         }
         if !raw.is_finite() {
             self.fault = true;
+            if let Some(o) = &mut self.observer {
+                o.applied(self.u_last);
+            }
             return self.u_last;
         }
         let u = raw.clamp(lo, hi);
+        if let Some(o) = &mut self.observer {
+            o.applied(u);
+        }
         self.u_last = u;
         self.r_f_last = r_f;
         u
@@ -267,6 +445,9 @@ where
         }
         if let Some(r) = &mut self.inner_feedback {
             Lookahead::reset(r);
+        }
+        if let Some(o) = &mut self.observer {
+            o.reset();
         }
         self.fault = false;
         self.u_last = Self::safe_start(&self.cfg);
@@ -412,3 +593,159 @@ impl core::fmt::Display for ClosedLoopError {
 }
 
 impl core::error::Error for ClosedLoopError {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lti::{Sos, StateSpace};
+
+    /// G(z) = 0.3 z⁻² / (1 − 0.7 z⁻¹): a lag behind two samples of delay, D = 0.
+    fn plant() -> StateSpace {
+        StateSpace::new(&[0.7, 0.3, 0.0, 0.0], &[0.0, 1.0], &[1.0, 0.0], 0.0).unwrap()
+    }
+    const P: f64 = 0.5;
+    /// F_d(z) = (1 − p) / (1 − p z⁻¹).
+    fn f_d() -> Sos {
+        Sos::new(&[[1.0 - P, 0.0, 0.0, 1.0, -P, 0.0]]).unwrap()
+    }
+    /// Q = z² Ĝ⁻¹ F_d = F_d (1 − 0.7 z⁻¹) / 0.3: causal, stable.
+    fn q() -> Sos {
+        let g = (1.0 - P) / 0.3;
+        Sos::new(&[[g, -0.7 * g, 0.0, 1.0, -P, 0.0]]).unwrap()
+    }
+    fn pi() -> StateSpace {
+        StateSpace::new(&[1.0], &[0.2], &[1.0], 0.5).unwrap()
+    }
+    /// A step of 0.5 at k = 40 and a tone.
+    fn disturbance(k: usize) -> f64 {
+        let step = if k >= 40 { 0.5 } else { 0.0 };
+        step + 0.2 * libm::sin(0.05 * k as f64)
+    }
+    type Ctl = Composite<Sos, Sos, Sos, StateSpace>;
+
+    /// Run `c` against `plant()` with output disturbance `d`, returning y.
+    fn run(c: &mut Ctl, d: &dyn Fn(usize) -> f64, n: usize) -> Vec<f64> {
+        let mut g = plant();
+        (0..n)
+            .map(|k| {
+                let y = g.peek(0.0) + d(k);
+                g.advance(c.step(0.0, y));
+                y
+            })
+            .collect()
+    }
+
+    /// 1 − z⁻² F_d applied to `d` over n samples.
+    fn predicted(n: usize) -> Vec<f64> {
+        let mut f = f_d();
+        let fd: Vec<f64> = (0..n).map(|k| f.process(disturbance(k))).collect();
+        (0..n)
+            .map(|k| disturbance(k) - if k >= 2 { fd[k - 2] } else { 0.0 })
+            .collect()
+    }
+
+    fn with_channel(k: Option<StateSpace>, lo: f64, hi: f64) -> Ctl {
+        let obs = Observer::new(plant(), q(), None).unwrap();
+        Composite::new(None, None, None, k, CompositeConfig::new(lo, hi))
+            .unwrap()
+            .with_observer(Some(obs))
+            .unwrap()
+    }
+
+    #[test]
+    fn channel_removes_an_output_disturbance_as_one_minus_delayed_f_d() {
+        let n = 400;
+        let mut c = with_channel(None, -1e6, 1e6);
+        let y = run(&mut c, &disturbance, n);
+        let want = predicted(n);
+        for k in 0..n {
+            assert!(
+                (y[k] - want[k]).abs() < 1e-9,
+                "k={k}: {} vs {}",
+                y[k],
+                want[k]
+            );
+        }
+        // d̂ is d itself on an exact model
+        assert!((c.observer().unwrap().disturbance() - disturbance(n - 1)).abs() < 1e-9);
+        // ... and the step is gone after F_d's rise: the tone's residue is left,
+        // 0.2 |1 − e^{−2jω} F_d(e^{jω})| = 0.030 at ω = 0.05
+        assert!(y[n - 60..].iter().all(|v| v.abs() < 0.031));
+    }
+
+    #[test]
+    fn with_feedback_the_two_sensitivities_are_in_series() {
+        let n = 400;
+        let mut both = with_channel(Some(pi()), -1e6, 1e6);
+        let y = run(&mut both, &disturbance, n);
+        // the feedback alone against the disturbance the channel leaves
+        let left = predicted(n);
+        let mut k_only: Ctl = Composite::new(
+            None,
+            None,
+            None,
+            Some(pi()),
+            CompositeConfig::new(-1e6, 1e6),
+        )
+        .unwrap();
+        let want = run(&mut k_only, &|k| left[k], n);
+        for k in 0..n {
+            assert!(
+                (y[k] - want[k]).abs() < 1e-9,
+                "k={k}: {} vs {}",
+                y[k],
+                want[k]
+            );
+        }
+    }
+
+    #[test]
+    fn estimate_stays_exact_while_u_is_clipped_and_reset_clears_it() {
+        let mut c = with_channel(Some(pi()), -0.3, 0.3);
+        let mut g = plant();
+        let mut clipped = 0;
+        for k in 0..300 {
+            let y = g.peek(0.0) + 4.0 * disturbance(k);
+            let u = c.step(0.0, y);
+            assert!((-0.3..=0.3).contains(&u));
+            clipped += usize::from(u.abs() == 0.3);
+            g.advance(u);
+            assert!((c.observer().unwrap().disturbance() - 4.0 * disturbance(k)).abs() < 1e-9);
+        }
+        assert!(clipped > 50, "the test must saturate ({clipped} samples)");
+        // a NaN holds u, and the model still follows the stage
+        let u_held = c.last_u();
+        assert_eq!(c.step(0.0, f64::NAN), u_held);
+        g.advance(u_held);
+        let y = g.peek(0.0) + 4.0 * disturbance(300);
+        c.step(0.0, y);
+        assert!((c.observer().unwrap().disturbance() - 4.0 * disturbance(300)).abs() < 1e-9);
+        c.reset();
+        let o = c.observer().unwrap();
+        assert_eq!(
+            (o.disturbance(), o.correction(), o.model().peek(0.0)),
+            (0.0, 0.0, 0.0)
+        );
+    }
+
+    #[test]
+    fn observer_refuses_feedthrough_and_a_missing_forward_model() {
+        let d1 = StateSpace::new(&[0.5], &[1.0], &[1.0], 0.1).unwrap();
+        assert_eq!(
+            Observer::new(d1, q(), None).unwrap_err(),
+            ObserverError::NotStrictlyProper
+        );
+        let obs = Observer::new(plant(), q(), None).unwrap();
+        let c: Result<Ctl, _> = Composite::new(
+            None,
+            None,
+            Some(f_d()),
+            None,
+            CompositeConfig::new(-1.0, 1.0),
+        )
+        .unwrap()
+        .with_observer(Some(obs));
+        assert_eq!(c.unwrap_err(), ObserverError::Forward);
+        assert_eq!(ObserverError::Forward.param(), "observer_forward");
+    }
+}

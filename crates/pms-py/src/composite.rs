@@ -4,7 +4,9 @@ use crate::lti::{extract_lti, lti_to_py};
 use crate::plant::PyPlant;
 use crate::preisach::PyPreisachInverse;
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
-use pms_core::composite::{closed_loop as core_loop, Composite, CompositeConfig, LoopBuffers};
+use pms_core::composite::{
+    closed_loop as core_loop, Composite, CompositeConfig, LoopBuffers, Observer,
+};
 use pms_core::lti::Lti;
 use pms_core::preisach::PreisachInverse;
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -24,6 +26,11 @@ type Trace<'py> = (
 /// `pms_core::composite`): no F → r_f = r; no inverse filter → Γ̂⁻¹ gets r_f; neither
 /// inverse → feedback only; no feedback → feed-forward only. Anti-windup is conditional
 /// integration of K and of R. A NaN / inf passed to `step` holds the last u and latches `fault`.
+///
+/// `observer_model` (Ĝ with its delay, µm → µm, D = 0) and `observer_filter` (Q ≈ Ĝ⁻¹F_d) add
+/// the internal-model channel: ŷ = Ĝ Γ̂(u) on the applied u (Γ̂ a copy of the hysteresis
+/// inverse's forward memory; u itself without one), d̂ = y − ŷ, and Q d̂ subtracted beside
+/// Ĝ⁻¹F r inside Γ̂⁻¹. Both or neither.
 #[pyclass(name = "CompositeController", module = "pms._core")]
 #[derive(Clone)]
 pub struct PyCompositeController {
@@ -42,7 +49,7 @@ impl PyCompositeController {
     #[new]
     #[pyo3(signature = (*, prefilter=None, inverse_filter=None, hysteresis_inverse=None,
                         feedback=None, u_min, u_max, inner=false, anti_windup=true,
-                        inner_feedback=None))]
+                        inner_feedback=None, observer_model=None, observer_filter=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         prefilter: Option<&Bound<'_, PyAny>>,
@@ -54,6 +61,8 @@ impl PyCompositeController {
         inner: bool,
         anti_windup: bool,
         inner_feedback: Option<&Bound<'_, PyAny>>,
+        observer_model: Option<&Bound<'_, PyAny>>,
+        observer_filter: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         finite(u_min, "u_min")?;
         finite(u_max, "u_max")?;
@@ -61,6 +70,8 @@ impl PyCompositeController {
         let g = opt_lti(inverse_filter, "inverse_filter")?;
         let k = opt_lti(feedback, "feedback")?;
         let r = opt_lti(inner_feedback, "inner_feedback")?;
+        let om = opt_lti(observer_model, "observer_model")?;
+        let of = opt_lti(observer_filter, "observer_filter")?;
         let h = match hysteresis_inverse {
             Some(o) if !o.is_none() => Some(
                 o.cast::<PyPreisachInverse>()
@@ -83,12 +94,28 @@ impl PyCompositeController {
             let t = h.forward().table();
             cfg.hysteresis_range = (t.u_min(), t.u_max());
         }
+        // the channel's Γ̂ starts from Γ̂⁻¹'s forward memory
+        let forward = h.as_ref().map(|h| h.forward().clone());
         let inner = Composite::new(f, g, h, k, cfg).map_err(|e| {
             PyValueError::new_err(format!("{e} (got u_min={u_min}, u_max={u_max})"))
         })?;
-        Ok(PyCompositeController {
-            inner: inner.with_inner_feedback(r),
-        })
+        let observer = match (om, of) {
+            (None, None) => None,
+            (Some(m), Some(q)) => Some(
+                Observer::new(m, q, forward).map_err(|e| PyValueError::new_err(e.to_string()))?,
+            ),
+            _ => {
+                return Err(PyValueError::new_err(
+                    "observer_model, observer_filter: give both (the channel's model Ĝ and its \
+                     filter Q) or neither",
+                ))
+            }
+        };
+        let inner = inner
+            .with_inner_feedback(r)
+            .with_observer(observer)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(PyCompositeController { inner })
     }
 
     /// One sample: reference r (µm) and measurement y (µm) → u (V). Non-finite r or y: the
@@ -188,6 +215,27 @@ impl PyCompositeController {
             .map(|f| lti_to_py(py, f))
             .transpose()
     }
+    /// The internal-model channel's model Ĝ (a copy with its state), or None.
+    #[getter]
+    fn observer_model<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.inner
+            .observer()
+            .map(|o| lti_to_py(py, o.model()))
+            .transpose()
+    }
+    /// The internal-model channel's filter Q ≈ Ĝ⁻¹F_d (a copy), or None.
+    #[getter]
+    fn observer_filter<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.inner
+            .observer()
+            .map(|o| lti_to_py(py, o.q()))
+            .transpose()
+    }
+    /// The channel's last disturbance estimate d̂ = y − ŷ (µm); 0 without a channel.
+    #[getter]
+    fn disturbance(&self) -> f64 {
+        self.inner.observer().map_or(0.0, |o| o.disturbance())
+    }
     /// The last control output u (V).
     #[getter]
     fn last_u(&self) -> f64 {
@@ -196,12 +244,14 @@ impl PyCompositeController {
     fn __repr__(&self) -> String {
         let c = self.inner.config();
         format!(
-            "CompositeController(u_min={}, u_max={}, inner={}, anti_windup={}, inner_feedback={})",
+            "CompositeController(u_min={}, u_max={}, inner={}, anti_windup={}, inner_feedback={}, \
+             observer={})",
             c.u_min,
             c.u_max,
             c.inner,
             c.anti_windup,
-            self.inner.inner_feedback().is_some()
+            self.inner.inner_feedback().is_some(),
+            self.inner.observer().is_some()
         )
     }
 }
