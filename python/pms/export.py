@@ -80,6 +80,12 @@ def controller_parts(obj: Any) -> dict[str, Any]:
                 "(the resonant tone terms beside an outer K); design without reject_tones_hz "
                 "(or with variant='inner', where they are part of K) to export"
             )
+        if obj.observer_model is not None:
+            raise ValueError(
+                "observer_model, observer_filter: the coefficient export has no block for the "
+                "internal-model channel (Ĝ on Γ̂(u), Q on d̂ = y − ŷ); design without "
+                "observer= to export"
+            )
         hi = obj.hysteresis_inverse
         parts = {
             "prefilter": obj.prefilter,

@@ -36,6 +36,7 @@ from pms import _core, synthesis
 from pms._checks import check_fs
 from pms.design.antiwindup import with_tracking
 from pms.design.feedforward import FeedforwardDesign, check_prefilter_gain, design_feedforward
+from pms.design.observer import ObserverDesign, channel_robustness, design_observer
 from pms.design.pid import PidNotch, design_pid_notch
 from pms.design.tones import ToneRejection, tone_rejection
 from pms.errors import DesignInfeasible, InvalidArgument
@@ -84,6 +85,7 @@ class CompositeDesign:
     info: dict[str, Any] = field(default_factory=dict)
     feedforward_design: FeedforwardDesign | None = None
     inner_feedback: Any | None = None
+    observer: ObserverDesign | None = None
 
     @property
     def has_feedforward(self) -> bool:
@@ -192,6 +194,7 @@ def design_composite(
     smooth_reference: bool = True,
     reject_tones_hz: Sequence[float] | None = None,
     tone_bandwidth_hz: float | Sequence[float] | None = None,
+    observer: bool | Mapping[str, Any] | ObserverDesign = False,
 ) -> CompositeDesign:
     """Design the composite controller of ``model`` (a ``PMSModel``) at ``fs`` Hz.
 
@@ -234,6 +237,12 @@ def design_composite(
         Not the default: on held-out seed 100 (mixsyn 600 Hz K with tone terms, outer loop)
         it scored 0.40 µm RMS(r − y) against 0.13 with conditional integration. False: none.
 
+    observer: the internal-model channel (:mod:`pms.design.observer`): ŷ = Ĝ Γ̂(u) on the
+        applied u, d̂ = y − ŷ through Q ≈ Ĝ⁻¹F_d, subtracted beside Ĝ⁻¹F r inside Γ̂⁻¹, so an
+        output disturbance leaves S_K·(1 − Ĝ Q). True: ``design_observer(model, fs)``; a dict:
+        its keyword arguments (``corner_hz``, ``order``); or a ``design_observer`` result.
+        Needs the feed-forward. Default off.
+
     Every feedback, H∞ or PID, is discretised the same way: prewarped Tustin
     (``pms.synthesis.to_discrete``) at the reference frequency, or at the loop crossover.
     """
@@ -266,6 +275,16 @@ def design_composite(
     if tones and feedback is None:
         raise InvalidArgument(
             "reject_tones_hz needs a feedback path (feedback='hinf' or 'pid_notch')"
+        )
+    if observer is not False and not isinstance(observer, (bool, Mapping, ObserverDesign)):
+        raise InvalidArgument(
+            "observer must be True / False, a dict of design_observer options or a "
+            f"design_observer() result, got {type(observer).__name__}"
+        )
+    if observer is not False and not feedforward:
+        raise InvalidArgument(
+            "observer: the internal-model channel's correction enters beside the feed-forward "
+            "(inside Γ̂⁻¹); it needs feedforward=True"
         )
     if feedforward_design is not None and not isinstance(feedforward_design, FeedforwardDesign):
         raise InvalidArgument(
@@ -367,6 +386,16 @@ def design_composite(
         if n_preview < 0:
             raise InvalidArgument(f"preview must be ≥ 0 samples, got {preview}")
 
+    obs: ObserverDesign | None = None
+    if isinstance(observer, ObserverDesign):
+        if observer.fs != fs:
+            raise InvalidArgument(f"observer was designed at {observer.fs:g} Hz, not at fs={fs:g}")
+        obs = observer
+    elif observer is True:
+        obs = design_observer(model, fs)
+    elif isinstance(observer, Mapping):
+        obs = design_observer(model, fs, **dict(observer))
+
     core = _core.CompositeController(
         prefilter=prefilter,
         inverse_filter=inv,
@@ -377,6 +406,8 @@ def design_composite(
         inner=variant == "inner",
         anti_windup=anti_windup is not False,
         inner_feedback=r_filter,
+        observer_model=None if obs is None else obs.model,
+        observer_filter=None if obs is None else obs.filter,
     )
     if name is None:
         name = _default_name(feedforward, feedback, variant, reference_hz)
@@ -387,6 +418,8 @@ def design_composite(
         info.update(pid.summary())
     if rejection is not None:
         info.update(rejection.summary())
+    if obs is not None:
+        info.update(obs.summary())
     design = CompositeDesign(
         name=name,
         fs=fs,
@@ -411,6 +444,7 @@ def design_composite(
         info=info,
         feedforward_design=ff,
         inner_feedback=r_filter,
+        observer=obs,
     )
     if fb_filter is not None:
         # What runs is the sampled loop: it must be stable at every hysteresis gain of the
@@ -431,6 +465,29 @@ def design_composite(
                 f"at {', '.join(f'{g:.2f}' for g in bad)} × k_h inside the hysteresis sector "
                 f"[{k_lo / k_h:.2f}, {k_hi / k_h:.2f}] × k_h (pole radius {np.max(radii):.6f})"
                 + (": give a smaller tone_bandwidth_hz" if rejection is not None else "")
+            )
+    if obs is not None:
+        # The channel closes a loop through the model's error: checked as it runs, with its Γ̂
+        # moving with Γ across the sector and held at k_h while Γ moves (pms.design.observer)
+        sec = design.sector()
+        rob = channel_robustness(
+            model,
+            fs,
+            k_h=k_h,
+            variant=variant,
+            sector=sec,
+            observer=obs,
+            feedback=fb_filter,
+            inner_feedback=r_filter,
+        )
+        design.info.update({f"observer_{k}": v for k, v in rob.items()})
+        worst = max(rob["radius_exact"], rob["radius_frozen"])
+        if worst >= 1.0:
+            raise DesignInfeasible(
+                f"observer: the sampled loop with the internal-model channel (F_d "
+                f"{obs.corner_hz:g} Hz, order {obs.order}) is unstable inside the hysteresis "
+                f"sector [{sec[0] / k_h:.2f}, {sec[1] / k_h:.2f}] × k_h (pole radius {worst:.6f}): "
+                "the channel and K interact there; choose another corner_hz or order"
             )
     return design
 

@@ -132,6 +132,8 @@ def _enc_composite(c: CompositeController) -> dict:
         "hysteresis": None if hi is None else hi.forward,
         "feedback": c.feedback,
         "inner_feedback": c.inner_feedback,
+        "observer_model": c.observer_model,
+        "observer_filter": c.observer_filter,
         "u_min": c.u_min,
         "u_max": c.u_max,
         "inner": c.inner,
@@ -143,6 +145,9 @@ def _dec_composite(r: Reader) -> CompositeController:
     f, g, k = r.value("prefilter"), r.value("inverse_filter"), r.value("feedback")
     # files from before the inner feedback have no such field: none
     r_fb = r.value("inner_feedback") if r.has("inner_feedback") else None
+    # ... nor those from before the internal-model channel
+    o_m = r.value("observer_model") if r.has("observer_model") else None
+    o_f = r.value("observer_filter") if r.has("observer_filter") else None
     h = r.optional("hysteresis", (Preisach,))  # its method is called here
     u_min, u_max = r.float("u_min"), r.float("u_max")
     inner, aw = r.bool("inner"), r.bool("anti_windup")  # the binding would take 0 / 1 as well
@@ -158,6 +163,8 @@ def _dec_composite(r: Reader) -> CompositeController:
             inner=inner,
             anti_windup=aw,
             inner_feedback=r_fb,
+            observer_model=o_m,
+            observer_filter=o_f,
         )
     )
 
