@@ -154,6 +154,7 @@ class CompositeDesign:
             "feedforward": self.has_feedforward,
             "feedback": self.feedback_tf is not None,
             "inner_feedback": self.inner_feedback is not None,
+            "observer": self.observer is not None,
             "prefilter_hz": self.prefilter_hz,
             "reference_hz": self.reference_hz,
             "k_h_um_per_V": self.k_h,

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.linalg import toeplitz
 
 from pms._checks import check_fs, check_hz
 from pms._core import SosFilter, StateSpaceFilter
@@ -43,7 +44,13 @@ from pms.lti.analysis import filter_statespace
 from pms.lti.discretize import discrete_zpk
 from pms.lti.sos import sos_frequency_response, zpk_to_sos
 
-__all__ = ["ObserverDesign", "channel_robustness", "design_observer", "loop_matrices"]
+__all__ = [
+    "ObserverDesign",
+    "channel_robustness",
+    "design_observer",
+    "loop_matrices",
+    "step_rejection_bound",
+]
 
 #: Default corner (Hz) and order of the channel's smoothing F_d, chosen by measurement on
 #: two_modes_disturbed (mixsyn, RMS µm, true y; off → on): square20 composite_ref 0.043 → 0.014,
@@ -333,3 +340,54 @@ def channel_robustness(
             mats = loop_matrices(model, fs, gain=k_h, observer=obs, **kw)
             out[key] = float(np.max(w * np.abs(frequency_response(mats, f, fs, 1, 1))))
     return out
+
+
+def step_rejection_bound(
+    model: Any,
+    fs: float,
+    *,
+    step_um: float,
+    u_base: Any,
+    slope: float,
+    u_min: float | None = None,
+    u_max: float | None = None,
+) -> dict[str, float]:
+    """The least squared error any causal controller can leave after an output step of
+    ``step_um`` appears in y at sample 0, with the command otherwise at ``u_base`` (V, one
+    value per sample of the horizon) and the limits [u_min, u_max] (default the model's).
+
+    The best correction Δu[k] (k ≥ 0, known from the step's first sample on, which is all a
+    controller can know) is the bounded least-squares solution of G·(slope·Δu) = −step over the
+    horizon (``scipy.optimize.lsq_linear``), G the model's ZOH with its delay and ``slope`` the
+    hysteresis' local gain (µm/V). Returns ``ise_um2_s`` (Σ e²/fs), ``ise_unit_ms`` (the same for a
+    unit step, ms, comparable with :meth:`ObserverDesign.step_removal`) and ``peak_V`` (the
+    largest |Δu| the bound uses)."""
+    import scipy.optimize
+
+    fs = check_fs(fs)
+    u0 = np.asarray(u_base, dtype=float).reshape(-1)
+    if u0.size < 2 or not np.all(np.isfinite(u0)):
+        raise InvalidArgument("u_base must be a finite 1-D array of at least 2 samples")
+    if not (np.isfinite(step_um) and np.isfinite(slope) and slope > 0):
+        raise InvalidArgument(f"step_um must be finite and slope > 0, got {step_um}, {slope}")
+    lo = float(model.u_min if u_min is None else u_min)
+    hi = float(model.u_max if u_max is None else u_max)
+    if not lo < hi:
+        raise InvalidArgument(f"u_min must be below u_max, got {lo}, {hi}")
+    n = u0.size
+    A, B, C, _ = (np.atleast_2d(np.asarray(m, dtype=float)) for m in model.zoh_matrices(fs))
+    h = np.zeros(n)  # impulse response: y[k] from u[0] (h[0] = D = 0)
+    x = B.reshape(-1).copy()
+    c = C.reshape(-1)
+    for k in range(1, n):
+        h[k] = c @ x
+        x = A @ x
+    T = toeplitz(h, np.zeros(n)) * slope
+    # Δu moves u from u_base towards the limits (u_base itself is allowed, even outside them)
+    lb = np.minimum(lo - u0, 0.0)
+    ub = np.maximum(hi - u0, 0.0)
+    du = scipy.optimize.lsq_linear(T, -float(step_um) * np.ones(n), bounds=(lb, ub)).x
+    e = float(step_um) + T @ du
+    ise = float(np.sum(e**2) / fs)
+    unit = 1e3 * ise / float(step_um) ** 2 if step_um != 0 else 0.0
+    return {"ise_um2_s": ise, "ise_unit_ms": unit, "peak_V": float(np.max(np.abs(du)))}
