@@ -217,3 +217,52 @@ def test_bad_input(model, obs, ff, paper_feedback):
         _core.CompositeController(observer_model=feedthrough, observer_filter=obs.filter, **lim)
     with pytest.raises(TypeError, match="observer_filter"):
         _core.CompositeController(observer_model=obs.model, observer_filter="Q", **lim)
+
+
+@pytest.mark.slow
+def test_reproduce_runs_the_channel_on_two_modes_disturbed_square():
+    """pms reproduce turns the channel on where the identification found an output
+    disturbance, on the square's outer composites (reproduce._make_controller). Measured
+    (mixsyn, RMS(F r − y) µm, true y, off → on): composite 0.036 → 0.019, composite_ref 0.045 →
+    0.023; bounds with ~30 % margin, both under the channel-off values."""
+    import pms.benches
+    from pms.paper.reproduce import reproduce
+
+    rep = reproduce(
+        pms.benches.named()["two_modes_disturbed"], method="mixsyn", figures=False, learning=False
+    )
+    on = {k for k, v in rep.designs.items() if v.get("observer")}
+    assert on == {"square20/composite", "square20/composite_ref"}
+    assert rep.row("square20", "composite")["rms_fr_true_um"] < 0.025
+    assert rep.row("square20", "composite_ref")["rms_fr_true_um"] < 0.03
+    for res in rep.results.values():
+        assert np.all(np.isfinite(res.u)) and res.u.min() >= -20.0 and res.u.max() <= 120.0
+
+
+def test_step_rejection_bound(model):
+    from pms.design.observer import step_rejection_bound
+    from pms.hysteresis import nominal_slope
+
+    k_h = nominal_slope(model.hysteresis)
+    n = 300
+    u0 = np.full(n, 50.0)
+    # no headroom at all: the step stays, Σ e²/fs = step² n/fs
+    none = step_rejection_bound(
+        model, FS, step_um=0.5, u_base=u0, slope=k_h, u_min=50.0, u_max=50.0 + 1e-12
+    )
+    assert none["ise_um2_s"] == pytest.approx(0.25 * n / FS, rel=1e-9)
+    # more headroom never hurts, and nothing beats the plant's own delay (y[k] ← u[k−1] at best)
+    b = [
+        step_rejection_bound(
+            model, FS, step_um=0.5, u_base=u0, slope=k_h, u_min=50 - v, u_max=50 + v
+        )
+        for v in (5.0, 30.0, 1e4)
+    ]
+    assert b[0]["ise_unit_ms"] >= b[1]["ise_unit_ms"] >= b[2]["ise_unit_ms"] >= 1e3 / FS
+    assert b[1]["peak_V"] <= 30.0 + 1e-9
+    # the default channel on the same model is slower than the bound it is measured against
+    assert design_observer(model, FS).step_removal(n)["integral_ms"] > b[2]["ise_unit_ms"]
+    with pytest.raises(InvalidArgument, match="u_base"):
+        step_rejection_bound(model, FS, step_um=0.5, u_base=[1.0], slope=k_h)
+    with pytest.raises(InvalidArgument, match="slope"):
+        step_rejection_bound(model, FS, step_um=0.5, u_base=u0, slope=0.0)

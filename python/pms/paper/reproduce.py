@@ -402,6 +402,47 @@ def _make_controller(
     held-out seed 101."""
     if name.startswith("composite"):
         common = {**common, "reject_tones_hz": tones or None}
+    # The internal-model channel (pms.design.observer, F_d 1000 Hz order 6) where the
+    # identification found an output disturbance (its tones), on the square, for the paper's
+    # outer composites. Measured (mixsyn, RMS(F r − y) µm, off → on) on two_modes_disturbed
+    # and held-out seeds 100-102: composite 0.035 → 0.018, 0.038 → 0.012, 0.021 → 0.013,
+    # 0.013 → 0.009; composite_ref 0.043 → 0.014, 0.035 → 0.010, 0.023 → 0.009, 0.014 →
+    # 0.006 (pms reproduce: composite 0.036 → 0.019, composite_ref 0.045 → 0.023). Not
+    # composite_inner (0.006 → 0.007 on seed 102); not composite_inner_ref (0.017 → 0.014, but
+    # the learning rows run on it, and their 10 % monotonicity rule then failed on a curve flat
+    # within noise: trial 6 13.6 % above the best of 0.0151 µm); not the sine, where the
+    # channel's |1 − Ĝ Q| ≈ 1.3–1.8 at the harmonics amplifies the model's error
+    # (composite_ref 0.089 → 0.089 on two_modes_disturbed, 0.010 → 0.020 on seed 100;
+    # composite_inner 0.079 → 0.099). A channel whose loop fails with this K inside the sector
+    # is left out, and the design says so (info["observer_refused"]).
+    channel = bool(tones) and not sc.smooth and name in ("composite", "composite_ref")
+    refused: str | None = None
+    if channel:
+        try:
+            return _make_controller_with(
+                name, model, fs, sc, {**common, "observer": True}, hinf, pid, outer_anti_windup
+            )
+        except DesignInfeasible as exc:
+            if not str(exc).startswith("observer:"):
+                raise
+            refused = str(exc)
+    ctrl = _make_controller_with(name, model, fs, sc, common, hinf, pid, outer_anti_windup)
+    if refused is not None:
+        ctrl.info["observer_refused"] = refused
+    return ctrl
+
+
+def _make_controller_with(
+    name: str,
+    model: Any,
+    fs: float,
+    sc: Scenario,
+    common: dict[str, Any],
+    hinf: Callable[[float | None], Any],
+    pid: Any,
+    outer_anti_windup: bool | str,
+) -> CompositeDesign:
+    """:func:`_make_controller`'s designs, with ``common`` as given."""
     if name == "feedforward":
         ctrl = design_composite(model, fs, feedback=None, **common)
     elif name == "feedback":
