@@ -2,7 +2,7 @@
 //! allocating (a global allocator that counts the allocations of the test thread only).
 mod common;
 use common::{Gain, Play};
-use pms_core::composite::{closed_loop, Composite, CompositeConfig, LoopBuffers};
+use pms_core::composite::{closed_loop, Composite, CompositeConfig, LoopBuffers, Observer};
 use pms_core::lti::{Lti, Sos, StateSpace};
 use pms_core::plant::Plant;
 use pms_core::preisach::{Interpolation, Preisach, PreisachInverse};
@@ -39,8 +39,13 @@ fn plant_and_controller_steps_do_not_allocate() {
     let inv = PreisachInverse::new(gamma.clone());
     let k2 = Lti::StateSpace(StateSpace::new(&[1.0], &[0.05], &[1.0], 0.3).unwrap());
     let cfg_inner = CompositeConfig { inner: true, ..cfg };
-    let mut c2 = Composite::new(Some(sos()), Some(sos()), Some(inv), Some(k2), cfg_inner).unwrap();
     let lin2 = Lti::StateSpace(StateSpace::new(&[0.8], &[0.2], &[1.0], 0.0).unwrap());
+    // with the internal-model channel: Ĝ on Γ̂(u), Q on d̂
+    let channel = Observer::new(lin2.clone(), sos(), Some(gamma.clone())).unwrap();
+    let mut c2 = Composite::new(Some(sos()), Some(sos()), Some(inv), Some(k2), cfg_inner)
+        .unwrap()
+        .with_observer(Some(channel))
+        .unwrap();
     let mut p2 = Plant::new(gamma, lin2, -20.0, 120.0).unwrap();
 
     alloc_counter::start();
