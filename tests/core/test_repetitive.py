@@ -135,10 +135,11 @@ def test_repetitive_loop_learns_sine600(design600):
     per = res.rms_per_period(1 / 600.0, n=n - 256)
     per = per[k0 : k0 + periods]
     assert per.size == periods
-    # unlearned first period after the lead-in: measured 0.279 µm; the last ten learned ones
-    # below RC_TOL
-    assert per[0] > 0.2
-    assert np.mean(per[-10:]) < RC_TOL
+    # unlearned first period after the lead-in: measured 0.051 µm (the default D-K design
+    # since its K steps are checked against their bound; 0.279 before); the last ten learned
+    # ones measured 0.0053, below RC_TOL and a fifth of the unlearned period
+    assert per[0] > 0.04
+    assert np.mean(per[-10:]) < min(RC_TOL, per[0] / 5)
     assert design600.u_min <= res.u.min() and res.u.max() <= design600.u_max
     assert np.all(np.isfinite(rc.table))
     assert rc.guard == 3.0 and rc.trips == 0  # converging: the guard never tripped
