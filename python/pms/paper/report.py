@@ -185,8 +185,7 @@ def format_family_table(fam: Any) -> str:
     lines = ["summary: RMS of the scored error (µm, true y)", head, "-" * len(head)]
     for r in rows:
         cells = "".join(f" {r[c]:>9.3f}" if c in r else f" {'':>9}" for c in ctrls)
-        tm = r.get("target_met")
-        tgt = "—" if tm is None else ("met" if tm else "MISSED")
+        tgt = _target_cell(r, md=False)
         lines.append(
             f"{r['bench']:<15} {r['scenario']:<9} {r['scored_against']:<6}{cells}  "
             f"{tgt:<7} {_yn(r.get('composite_beats_single')):<11} "
@@ -202,6 +201,19 @@ def format_family_table(fam: Any) -> str:
     for name, why in fam.excluded.items():
         lines.append(f"not run: {name} — {why}")
     return "\n".join(lines)
+
+
+def _target_cell(r: dict[str, Any], md: bool) -> str:
+    """The target verdict of a summary row, with the floor where the target is infeasible."""
+    tm = r.get("target_met")
+    if tm is None:
+        return "—"
+    if tm:
+        return "met"
+    miss = "**missed**" if md else "MISSED"
+    if r.get("target_feasible") is False:
+        return f"{miss} (infeasible: floor {r['floor_um']:.4f})"
+    return miss
 
 
 def _yn(x: Any) -> str:
@@ -233,6 +245,7 @@ def report_dict(report: Any) -> dict[str, Any]:
             "figures": report.figures,
             "elapsed_s": report.elapsed_s,
             "learning": getattr(report, "learning", []),
+            "floors": getattr(report, "floors", {}),
         }
     )
 
@@ -552,12 +565,11 @@ def family_markdown(fam: Any) -> str:
     ctrls = [c for c in CONTROLLER_LABELS if any(c in r for r in rows)]
     table = []
     for r in rows:
-        tm = r.get("target_met")
         table.append(
             [r["bench"], r["scenario"], f"{r['scored_against']} − y"]
             + [_fmt(r.get(c)) for c in ctrls]
             + [
-                "—" if tm is None else ("met" if tm else "**missed**"),
+                _target_cell(r, md=True),
                 _yn(r.get("composite_beats_single")),
                 _yn(r.get("composite_ref_beats_single")),
                 _met(r.get("inner_ref_target_met")),
@@ -585,11 +597,25 @@ def family_markdown(fam: Any) -> str:
     n_met = sum(1 for r in rows if r.get("target_met"))
     n_b = sum(1 for r in rows if r.get("composite_beats_single") is not None)
     n_bm = sum(1 for r in rows if r.get("composite_beats_single"))
+    infeasible = [r for r in rows if r.get("target_feasible") is False]
     L.append(
         f"Computed from the table: the target holds on {n_met} of {n_t} bench × scenario cells; "
         f"the paper's composite beats both feed-forward alone and feedback alone on {n_bm} of "
         f"{n_b}."
     )
+    if infeasible:
+        L.append("")
+        L.append(
+            "Infeasible cells: "
+            + "; ".join(
+                f"{r['bench']} {r['scenario']} (its output step lands in the scored half: the "
+                f"least RMS any causal controller leaves from the step alone is "
+                f"{r['floor_um']:.4f} µm, not below the {r['target_um']:g} µm target)"
+                for r in infeasible
+            )
+            + ". The floor is the bounded least-squares correction on the bench's own stage "
+            "from the step's first sample on (`pms.paper.reproduce.step_floor`)."
+        )
     learn = [(n, r) for n, rep in fam.reports.items() for r in getattr(rep, "learning", [])]
     if learn:
         L += ["", "## Learning control (validated RMS on the true y, µm)", ""]

@@ -75,6 +75,9 @@ class Report:
     figures: dict[str, str] = field(default_factory=dict)
     elapsed_s: float = 0.0
     learning: list[dict[str, Any]] = field(default_factory=list)
+    #: per scenario, when the bench's output step lands in the scored half: the least RMS any
+    #: causal controller leaves from the step alone (:func:`step_floor`)
+    floors: dict[str, dict[str, Any]] = field(default_factory=dict)
     results: dict[tuple[str, str], ClosedLoopResult] = field(default_factory=dict, repr=False)
 
     def row(self, scenario: str, controller: str) -> dict[str, Any]:
@@ -267,6 +270,7 @@ def reproduce(
     sens: dict[str, CompositeDesign] = {}  # one controller per distinct feedback design
     prefilters: dict[str, dict[str, Any]] = {}
     learn_designs: dict[str, CompositeDesign] = {}
+    floors: dict[str, dict[str, Any]] = {}
     for sc in SCENARIOS.values():
         feedforward = ff(sc)
         corner = feedforward.prefilter_hz
@@ -330,6 +334,13 @@ def reproduce(
                 }
                 if not sc.smooth:
                     prefilters[sc.name].update(edge_timing(ctrl))
+        floor = step_floor(bench, results[(sc.name, "composite_ref")], fs)
+        if floor is not None:
+            floors[sc.name] = floor
+            say(
+                f"  note: the output step lands in {sc.name}'s scored half: no causal "
+                f"controller leaves less than {floor['floor_rms_um']:.4f} µm RMS from it alone"
+            )
 
     learning_table: list[dict[str, Any]] = []
     learning_figures: list[Path] = []
@@ -364,6 +375,7 @@ def reproduce(
         notes=_notes(designs, fbd, rows),
         results=results,
         learning=learning_table,
+        floors=floors,
     )
     if out is not None:
         out = Path(out)
@@ -654,17 +666,79 @@ class FamilyReport:
                 row["scored_against"] = next(iter(rows.values()))["scored_against"]
                 for c, r in rows.items():
                     row[c] = r["rms_um"]
-                row.update(targets(rows, sc))
+                row.update(targets(rows, sc, rep.floors.get(sc)))
                 out.append(row)
         return out
+
+
+#: Longest horizon of :func:`step_floor`'s least squares (samples): the bound's error has
+#: decayed long before (the best correction settles within ~1 ms), and it keeps the solve small.
+FLOOR_HORIZON = 1000
+
+
+def step_floor(bench: Any, res: ClosedLoopResult, fs: float) -> dict[str, Any] | None:
+    """The least RMS of the scored error that any causal controller leaves from the bench's
+    output step alone, when the step lands inside the scored (second) half of ``res``'s run;
+    None otherwise.
+
+    The controller learns of the step from its first sample in y on; the bound is
+    :func:`pms.design.observer.step_rejection_bound` on the bench's own stage (its true G with
+    the delay and the extra modes, the hysteresis' nominal slope), from the run's own u as the
+    base and within the amplifier's range, over the rest of the window (at most
+    :data:`FLOOR_HORIZON` samples). Its Σ e²/fs spread over the scored half is a floor: what
+    the step alone costs even with the rest of the error zero. The vibration and the noise add
+    to it."""
+    from pms.design.observer import step_rejection_bound
+    from pms.hysteresis import nominal_slope
+
+    dist = getattr(bench, "disturbance", None)
+    stage = getattr(bench, "stage", None)
+    if dist is None or stage is None or not dist.step_um:
+        return None
+    n = len(res.e)
+    s = res.settled()
+    k0 = int(np.ceil(dist.step_time_s * fs - 1e-9))
+    if not s.start <= k0 < n - 1:
+        return None
+    h = min(n - k0, FLOOR_HORIZON)
+    slope = float(nominal_slope(stage.hysteresis))
+    lo, hi = res.u_limits if res.u_limits is not None else (None, None)
+    b = step_rejection_bound(
+        stage,
+        fs,
+        step_um=float(dist.step_um),
+        u_base=res.u[k0 : k0 + h],
+        slope=slope,
+        u_min=lo,
+        u_max=hi,
+    )
+    window_s = (n - s.start) / fs
+    return {
+        "step_um": float(dist.step_um),
+        "step_time_s": float(dist.step_time_s),
+        "window_s": window_s,
+        "horizon_samples": int(h),
+        "slope_um_per_V": slope,
+        "ise_um2_s": b["ise_um2_s"],
+        "ise_unit_ms": b["ise_unit_ms"],
+        "peak_V": b["peak_V"],
+        "floor_rms_um": float(np.sqrt(b["ise_um2_s"] / window_s)),
+    }
 
 
 #: Issue 11's targets (µm, true y).
 TARGETS_UM = {"sine600": 0.05, "square20": 0.10}
 
 
-def targets(rows: dict[str, dict[str, Any]], scenario: str) -> dict[str, Any]:
+def targets(
+    rows: dict[str, dict[str, Any]], scenario: str, floor: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """Which of issue 11's targets the rows of one bench and scenario meet.
+
+    ``floor``: :func:`step_floor` of the scenario, when the bench's output step lands in the
+    scored half; ``floor_um`` is then its RMS and ``target_feasible`` whether it leaves room
+    for the target at all (a target below what any causal controller can reach is reported
+    as infeasible, with the number, not as met or quietly dropped).
 
     ``target_met``: sine600 — composite_ref RMS(r − y) ≤ 0.05 µm; square20 — composite RMS(F r − y)
     ≤ 0.10 µm; ``inner_ref_target_met``: composite_inner_ref within the same bound. ``composite_beats_single``: the paper's composite below feed-forward alone and
@@ -676,6 +750,10 @@ def targets(rows: dict[str, dict[str, Any]], scenario: str) -> dict[str, Any]:
     out: dict[str, Any] = {"target_controller": comp, "target_um": lim}
     if lim is not None and comp in rows:
         out["target_met"] = bool(rows[comp]["rms_um"] <= lim)
+    if floor is not None:
+        out["floor_um"] = floor["floor_rms_um"]
+        if lim is not None:
+            out["target_feasible"] = bool(floor["floor_rms_um"] <= lim)
     c = rows.get("composite")
     singles = [rows[s]["rms_um"] for s in ("feedforward", "feedback") if s in rows]
     if c is not None and singles:
