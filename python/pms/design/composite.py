@@ -236,7 +236,7 @@ def design_composite(
         oscillating reference-aware K from locking at a limit (conditional integration froze
         one mid-swing: 40.5 µm RMS against 0.026 tracked, tests/design/test_antiwindup.py).
         Not the default: on held-out seed 100 (mixsyn 600 Hz K with tone terms, outer loop)
-        it scored 0.40 µm RMS(r − y) against 0.13 with conditional integration. False: none.
+        it scored 0.026 µm RMS(r − y) against 0.010 with conditional integration. False: none.
 
     observer: the internal-model channel (:mod:`pms.design.observer`): ŷ = Ĝ Γ̂(u) on the
         applied u, d̂ = y − ŷ through Q ≈ Ĝ⁻¹F_d, subtracted beside Ĝ⁻¹F r inside Γ̂⁻¹, so an
