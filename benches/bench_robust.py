@@ -48,8 +48,9 @@ REFERENCE_HZ = {"paper": None, "ref20": 20.0, "ref600": 600.0}
 #: wn = 1e-4, d weight 1, the sector for excursions ≥ 25 % (w_u = 0.290 on the paper model);
 #: every design ends with the polish on the true three-block structure (``structure_polish``).
 #: The reference term gain·2ζω_r s/(s² + 2ζω_r s + ω_r²) is added to w1 for the
-#: reference-aware designs, with 5 (20 Hz) and 6 (600 Hz) states: the smallest orders that prove
-#: µ < 1 on the identified paper bench (4 states: 1.470 / 1.047).
+#: reference-aware designs, with 5 (20 Hz) and 8 (600 Hz) states: the smallest orders that prove
+#: µ < 1 on the identified paper bench and narrow_density (4 states: 1.470 / 1.047 on the paper
+#: bench; 600 Hz with 6 or 7 states: 1.378 on narrow_density).
 DESIGNS = {name: robust_design_options(ref) for name, ref in REFERENCE_HZ.items()}
 
 

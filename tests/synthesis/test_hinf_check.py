@@ -181,7 +181,7 @@ def test_robust_design_options_are_the_shipped_settings():
     from pms.synthesis import ROBUST_DESIGNS, robust_design_options
 
     o = robust_design_options(600)
-    assert o["reference_hz"] == 600.0 and o["order"] == 6 and o["structure_polish"]
+    assert o["reference_hz"] == 600.0 and o["order"] == 8 and o["structure_polish"]
     assert robust_design_options(20)["order"] == 5
     assert o["reference_gain"] == 20.0 and o["d_orders"] == (2,)
     w1 = np.abs(freqresp(control.ss(o["w1"]), 2 * np.pi * np.array([20.0, 1000.0]))[:, 0, 0])

@@ -184,11 +184,10 @@ def reproduce(
         that prove µ < 1 with it (``synthesis.robust_design_options``); the designs table says
         whether robust performance is proven. A design that is infeasible with W_m
         (``DesignInfeasible``, γ and µ in the message) is made without it, and the table says
-        so. Each such design takes ~0.5–2 min here. Not on the command line: on the paper bench
-        every design is proven with W_m (µ 0.69 / 0.67 / 0.76), but the 8-state 600 Hz K in the
-        outer loop locks at the amplifier limit after the sine's start-up saturation (42.8 µm
-        RMS): the conditional-integration anti-windup freezes its 600 Hz mode mid-rotation.
-        Without anti-windup 0.026 µm, in the inner loop 0.004.
+        so. Each such design takes ~0.5–2 min here (``pms reproduce --model-error``). Their
+        K with a lightly damped mode at the reference runs in the outer loop with observer-form
+        anti-windup: conditional integration froze the 8-state 600 Hz K mid-rotation after the
+        sine's start-up saturation and locked it at the amplifier limit (42.8 µm RMS).
     identify: True or None (default) — design on ``identify_model`` of the bench; False —
         design on the nominal paper model.
     method: the feedback synthesis ("dk" = D-K iteration, the paper; "mixsyn" = one H∞
@@ -210,7 +209,7 @@ def reproduce(
     if model_error and ident is not None and getattr(ident, "W_m", None) is not None:
         # the identification's bound on its own error (relative to G·e^{−s·delay}, creep
         # included: model_error_base="model") goes into the structure, with the settings that
-        # prove µ < 1 with it (synthesis.robust_design_options: orders 4 / 7 / 8, the polish
+        # prove µ < 1 with it (synthesis.robust_design_options: orders 4 / 5 / 8, the polish
         # on the three-block structure)
         syn_opts.setdefault("model_error", ident.W_m)
         syn_opts.setdefault("model_error_base", "model")
@@ -279,7 +278,7 @@ def reproduce(
         n_run = round(sc.duration_s * duration_scale * fs)
         r = sc.reference(fs, (n_run + REFERENCE_TAIL) / fs)
         common = {"prefilter_hz": corner, "feedforward_design": feedforward}
-        # the model-error designs' 7-8-state K with a lightly damped mode at the reference can
+        # the model-error designs' 5-8-state K with a lightly damped mode at the reference can
         # lock at a limit under conditional integration (tests/design/test_antiwindup.py): the
         # paper's outer loop tracks their state instead (pms.design.antiwindup)
         outer_aw = "tracking" if "model_error" in syn_opts else True

@@ -51,11 +51,13 @@ _ROBUST_REFERENCE: dict = {
 }
 ROBUST_DESIGNS: dict = {
     None: {"order": 4, **_ROBUST_COMMON},
-    # orders: the smallest that prove µ < 1 on the identified paper bench with its own W_m
-    # (benches/bench_robust.py --identified paper --order N; proof µ 20 Hz: 4 states 1.470,
-    # 5 0.756, 6 0.756, 7 0.668; 600 Hz: 4 1.047, 5 1.047, 6 0.753, 8 0.767)
+    # orders: the smallest that prove µ < 1 on the identified paper bench and narrow_density,
+    # each with its own W_m (benches/bench_robust.py --identified paper,narrow_density --order N;
+    # proof µ, paper bench 20 Hz: 4 states 1.470, 5 0.756, 6 0.756, 7 0.668; 600 Hz: 4 1.047,
+    # 5 1.047, 6 0.753, 8 0.767; narrow_density 20 Hz: 5 0.874; 600 Hz: 6 1.378, 7 1.378,
+    # 8 0.861 — its D-K stalls at 1.38 below 8 states)
     20.0: {"reference_gain": 25.0, "reference_zeta": 0.002, "order": 5, **_ROBUST_REFERENCE},
-    600.0: {"reference_gain": 20.0, "reference_zeta": 0.001, "order": 6, **_ROBUST_REFERENCE},
+    600.0: {"reference_gain": 20.0, "reference_zeta": 0.001, "order": 8, **_ROBUST_REFERENCE},
 }
 
 
@@ -369,7 +371,8 @@ def design_feedback(
       not stabilise the loop; proven (:data:`ROBUST_DESIGNS`, ``structure_polish``) are 20 Hz
       with 7 states (stand-in µ 0.811) and 600 Hz with 8 (0.940); with the identified paper
       bench's own W_m and the D-K that rejects failed K steps, 20 Hz with 5 states (0.756)
-      and 600 Hz with 6 (0.753), the orders shipped. Discretise such a K with ``prewarp_hz`` =
+      and 600 Hz with 8 (0.767), the orders shipped (600 Hz with 6 states proves the paper
+      bench, 0.753, but not narrow_density, 1.378 against 0.861 with 8). Discretise such a K with ``prewarp_hz`` =
       reference_hz (Tustin moves 600 Hz by 2 Hz at 20 kHz otherwise, more than the band).
 
     The design uses ``model.G_ev()`` (no creep; the creep is a slow ≈10 % gain change with unity
