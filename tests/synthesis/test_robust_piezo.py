@@ -172,9 +172,10 @@ def test_reference_aware_with_model_error_is_proven(model, W_m, f_ref, mu_max):
 @pytest.mark.slow
 def test_structure_polish_proves_the_paper_like_600hz_design():
     """The paper-like member's 600 Hz reference-aware design at 10 states: the cover-structure
-    design has µ 1.0024 on the polish's grid (not proven; 1.0129 before the SB10AD check); the
-    polish on the true three-block P takes it to 0.878 there and 0.8895 on the independent
-    grid (≈ 2 min under load). Its log says what it gained on its own grid."""
+    design has µ 1.046 on the polish's grid (not proven; 1.0024 before D-K rejected K steps
+    worse than their bound, 1.0129 before the SB10AD check); the polish on the true
+    three-block P takes it to 0.909 there and 0.930 on the independent grid (≈ 2 min under
+    load; 0.878 / 0.890 on the earlier D-K path). Its log says what it gained on its own grid."""
     stage = pms.benches.named()["paper_like"].stage
     f, e = standin_model_error(stage)
     W = model_error_bound(f, e, order=3)
@@ -189,9 +190,9 @@ def test_structure_polish_proves_the_paper_like_600hz_design():
         **{**REF[600.0], "order": 10},
     )
     sp = d.structure_polish_mu
-    assert sp["before"] - sp["after"] > 0.1  # achieved 1.0024 → 0.8779
-    assert sp["after"] < 0.90  # achieved 0.8779 on its grid
-    assert d.mu_check_peak < 0.91  # achieved 0.8895 on the independent grid
+    assert sp["before"] - sp["after"] > 0.1  # achieved 1.0462 → 0.9091
+    assert sp["after"] < 0.93  # achieved 0.9091 on its grid
+    assert d.mu_check_peak < 0.95  # achieved 0.9297 on the independent grid
     assert d.robust_performance_proven and d.robust_stability_proven
     assert d.S_at_reference <= 0.05 and d.sampled_gain_range_stable
     assert d.K.nstates == 10
