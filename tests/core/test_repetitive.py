@@ -114,6 +114,19 @@ def test_save_load_keeps_the_learned_table(tmp_path):
     assert back.samples == 0  # loads reset
 
 
+def _from_rest(bench, design, rc, periods):
+    """The 600 Hz sine from rest (the 24 ms lead-in, learning from its end) with ``rc`` in the
+    loop: the run, the RMS of each of the ``periods`` whole periods after the lead-in, the
+    run's length n (its 256-sample tail included) and the reference."""
+    k0 = int(np.ceil(N_LEAD / (FS / 600)))
+    n = int(np.ceil((k0 + periods) * FS / 600)) + 256
+    r = sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0)
+    res = pms.simulate_repetitive(bench, design, rc, r, seed=5, learn_from=N_LEAD)
+    per = res.rms_per_period(1 / 600.0, n=n - 256)[k0 : k0 + periods]
+    assert per.size == periods
+    return res, per, n, r
+
+
 @pytest.fixture(scope="module")
 def design600():
     return pms.design_composite(pms.PMSModel.paper(), FS, reference_hz=600.0)
@@ -127,14 +140,7 @@ def test_repetitive_loop_learns_sine600(design600):
     assert rc.ahead == design600.preview and rc.period == 100
     rho = pms.repetitive.rc_check(design600, rc, model=bench, model_error_hz=5000.0)
     assert rho <= 0.9 + 1e-9
-    n_lead, periods = N_LEAD, 40
-    k0 = int(np.ceil(n_lead / (FS / 600)))
-    n = int(np.ceil((k0 + periods) * FS / 600)) + 256
-    r = sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0)
-    res = pms.simulate_repetitive(bench, design600, rc, r, seed=5, learn_from=n_lead)
-    per = res.rms_per_period(1 / 600.0, n=n - 256)
-    per = per[k0 : k0 + periods]
-    assert per.size == periods
+    res, per, _, r = _from_rest(bench, design600, rc, 40)
     # unlearned first period after the lead-in: measured 0.051 µm (the default D-K design
     # since its K steps are checked against their bound; 0.279 before); the last ten learned
     # ones measured 0.0053, below RC_TOL and a fifth of the unlearned period
@@ -219,14 +225,8 @@ def test_learns_on_a_loop_with_resonant_tone_terms_through_an_output_step():
     rc = pms.design_repetitive(
         design, 100, harmonic_hz=600.0, model=model, model_error_hz=5000.0, rho_max=0.9
     )
-    n_lead, periods = N_LEAD, 40
-    k0 = int(np.ceil(n_lead / (FS / 600)))
-    n = int(np.ceil((k0 + periods) * FS / 600)) + 256
-    r = sine_with_lead_in(np.arange(n) / FS, 600.0, 10.0, 40.0)
-    res = pms.simulate_repetitive(bench, design, rc, r, seed=5, learn_from=n_lead)
-    per = res.rms_per_period(1 / 600.0, n=n - 256)
-    per = per[k0 : k0 + periods]
-    assert per.size == periods
+    n_lead = N_LEAD
+    res, per, n, _ = _from_rest(bench, design, rc, 40)
     assert rc.trips >= 1  # the step tripped the guard (measured 1)
     assert np.mean(per[30:40]) < 0.02
     u = res.u[n_lead : n - 256]

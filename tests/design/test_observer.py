@@ -68,18 +68,23 @@ def test_step_removal_figures_match_a_direct_simulation(obs):
     assert 0.2 < s["integral_ms"] < 1.0 and s["settle_ms"] < 2.0
 
 
-def test_rust_channel_removes_a_step_as_the_design_predicts(model, obs):
-    """Feed-forward only, Γ̂⁻¹ of the model against the model's own plant: y − Γ-free target
-    follows S_q = 1 − Ĝ Q on an output step (Γ̂ = Γ, so Γ(Γ̂⁻¹(w)) = w inside the travel)."""
-    n, k0, step = 1200, 400, 0.5
-    plant = model.discrete_plant(FS)
-    c = _core.CompositeController(
+def _channel_only(model, obs):
+    """Γ̂⁻¹ of the model with the channel beside it: no filters, no feedback."""
+    return _core.CompositeController(
         hysteresis_inverse=model.hysteresis.inverse(),
         u_min=model.u_min,
         u_max=model.u_max,
         observer_model=obs.model,
         observer_filter=obs.filter,
     )
+
+
+def test_rust_channel_removes_a_step_as_the_design_predicts(model, obs):
+    """Feed-forward only, Γ̂⁻¹ of the model against the model's own plant: y − Γ-free target
+    follows S_q = 1 − Ĝ Q on an output step (Γ̂ = Γ, so Γ(Γ̂⁻¹(w)) = w inside the travel)."""
+    n, k0, step = 1200, 400, 0.5
+    plant = model.discrete_plant(FS)
+    c = _channel_only(model, obs)
     r = np.full(n, 40.0)  # no inverse filter: Γ̂⁻¹ gets r itself
     d = np.where(np.arange(n) >= k0, step, 0.0)
     y_free, _, _ = _core.closed_loop(model.discrete_plant(FS), c.copy(), r, np.zeros(n))
@@ -161,13 +166,7 @@ def test_channel_survives_the_codec_pickle_and_is_refused_by_export(model, obs, 
     import pms
     from pms.export import controller_parts
 
-    c = _core.CompositeController(
-        hysteresis_inverse=model.hysteresis.inverse(),
-        u_min=model.u_min,
-        u_max=model.u_max,
-        observer_model=obs.model,
-        observer_filter=obs.filter,
-    )
+    c = _channel_only(model, obs)
     rng = np.random.default_rng(1)
     r = 40.0 + 5.0 * np.sin(2 * np.pi * 50.0 * np.arange(1500) / FS)
     y = 0.97 * r + 0.01 * rng.standard_normal(r.size)

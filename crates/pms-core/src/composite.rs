@@ -652,20 +652,20 @@ mod tests {
             .unwrap()
     }
 
+    /// Sample by sample within 1e-9 (the runs are the same arithmetic up to rounding).
+    fn assert_matches(y: &[f64], want: &[f64]) {
+        assert_eq!(y.len(), want.len());
+        for (k, (a, b)) in y.iter().zip(want).enumerate() {
+            assert!((a - b).abs() < 1e-9, "k={k}: {a} vs {b}");
+        }
+    }
+
     #[test]
     fn channel_removes_an_output_disturbance_as_one_minus_delayed_f_d() {
         let n = 400;
         let mut c = with_channel(None, -1e6, 1e6);
         let y = run(&mut c, &disturbance, n);
-        let want = predicted(n);
-        for k in 0..n {
-            assert!(
-                (y[k] - want[k]).abs() < 1e-9,
-                "k={k}: {} vs {}",
-                y[k],
-                want[k]
-            );
-        }
+        assert_matches(&y, &predicted(n));
         // d̂ is d itself on an exact model
         assert!((c.observer().unwrap().disturbance() - disturbance(n - 1)).abs() < 1e-9);
         // ... and the step is gone after F_d's rise: the tone's residue is left,
@@ -688,15 +688,7 @@ mod tests {
             CompositeConfig::new(-1e6, 1e6),
         )
         .unwrap();
-        let want = run(&mut k_only, &|k| left[k], n);
-        for k in 0..n {
-            assert!(
-                (y[k] - want[k]).abs() < 1e-9,
-                "k={k}: {} vs {}",
-                y[k],
-                want[k]
-            );
-        }
+        assert_matches(&y, &run(&mut k_only, &|k| left[k], n));
     }
 
     #[test]
