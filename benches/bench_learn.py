@@ -24,7 +24,8 @@ of many draws; u over the validation's settled half, and the run's samples at a 
 last at least 0.5 s (``learning_rows``' ``min_duration_s``: the sine's and the raster's
 references continued). Repetitive control (sine600, N = 100 samples = three 600 Hz periods,
 ``design_repetitive``'s defaults: guard 3, command-gain cap 30), on the same tone-rejecting
-design the ILC learns on: RMS of r − y (true) per 600 Hz period over 40 periods after the 24 ms
+design the ILC learns on, with the internal-model channel added where the identification found
+an output disturbance (``rc_design``; 'w/o chan' is the same run without it): RMS of r − y (true) per 600 Hz period over 40 periods after the 24 ms
 lead-in, in the Rust loop; ``trips`` = guard trips. Also the mean over 31-40 without the periods
 an output step touches (its own and the 5 after) and with the table held at 0 (what the
 feedback alone leaves there: the tones its resonant terms have not converged on yet, the step's
@@ -120,6 +121,40 @@ def step_periods(bench, n_lead: int, periods: int) -> set[int]:
     return {p for p in range(k, k + STEP_PERIODS) if 0 <= p < periods}
 
 
+def rc_design(design, model):
+    """The design the repetitive controller runs in: the ILC's, plus the internal-model channel
+    (``design_composite(observer=True)``, F_d 1000 Hz order 6) where the identification found
+    an output disturbance (the design rejects its tones). RC removes what repeats; the channel
+    what does not (an output step, the tones the resonant terms have not converged on yet).
+    Measured (mean RMS of periods 31-40 from rest, µm, without → with): two_modes_disturbed
+    0.0227 → 0.0125 (its 120 / 73 Hz resonant terms run at 5 / 3 Hz bandwidth: wider ones
+    raise the peak of |S| past the tone design's limit, and 10 Hz scored 0.0272), seed102
+    0.0210 → 0.0163 (its output step in the window), seed100 0.0038 → 0.0114, seed101
+    0.0053 → 0.0063. A channel refused by its own check (DesignInfeasible "observer: ...")
+    leaves the design as it is."""
+    if not design.info.get("tones_rejected_hz") or design.observer is not None:
+        return design
+    try:
+        d = design_composite(
+            model,
+            FS,
+            variant=design.variant,
+            reference_hz=design.reference_hz,
+            feedback_design=design.feedback_design,
+            prefilter_hz=design.prefilter_hz,
+            feedforward_design=design.feedforward_design,
+            reject_tones_hz=design.info["tones_rejected_hz"],
+            tone_bandwidth_hz=design.info["tone_bandwidth_hz"],
+            observer=True,
+        )
+    except pms.DesignInfeasible as exc:
+        if not str(exc).startswith("observer:"):
+            raise
+        return design
+    d.name = design.name + "+channel"
+    return d
+
+
 def run_rc(design, bench, model, w_m, seed, periods=40, **kw):
     """RC on ``design`` as it is (resonant tone terms included): RMS per 600 Hz period of the
     learning run (switched on after the 24 ms lead-in), of the same loop with the table held at
@@ -212,8 +247,13 @@ def main() -> None:
                 f"{spread(r):>13}  " + " ".join(f"{x:.3f}" for x in r["rms_um"])
             )
         if not a.no_rc:
+            d_rc = rc_design(designs["sine600"], model)
             try:
-                rc_rows.append((name, *run_rc(designs["sine600"], bench, model, w_m, 2000 + i)))
+                row = run_rc(d_rc, bench, model, w_m, 2000 + i)
+                plain = None
+                if d_rc is not designs["sine600"]:  # the same without the channel, beside it
+                    plain = run_rc(designs["sine600"], bench, model, w_m, 2000 + i)[0]
+                rc_rows.append((name, *row, plain))
             except pms.InvalidArgument as exc:
                 rc_rows.append((name, None, exc))
     if rc_rows:
@@ -227,14 +267,15 @@ def main() -> None:
         print(
             f"{'bench':<20} {'lead':>4} {'p1':>7} {'p10':>7} {'p20':>7} {'p40':>7} "
             f"{'mean 31-40':>10} {'w/o step':>8} {'table off':>9} {'on at 0.25s':>11} {'step in':>8} "
-            f"{'trips':>5}"
+            f"{'trips':>5} {'channel':>7} {'w/o chan':>8}"
             "  u periods 1-40  at limit"
         )
         for name, *row in rc_rows:
             if row[0] is None:
                 print(f"{name:<20} not designed: {row[1]}")
                 continue
-            per, per_off, per_late, touched, rc, (ulo, uhi), at = row
+            per, per_off, per_late, touched, rc, (ulo, uhi), at, plain = row
+            chan = "-" if plain is None else f"{np.mean(plain[30:40]):.4f}"
             at_s = f"{at.size}<{1e3 * (at[-1] + 1) / FS:.1f}ms" if at.size else "0"
             pick = [per[j] for j in (0, 9, 19, len(per) - 1)]
             keep = [j for j in range(30, 40) if j not in touched]
@@ -245,7 +286,8 @@ def main() -> None:
                 + " ".join(f"{x:7.4f}" for x in pick)
                 + f" {np.mean(per[30:40]):10.4f} {free} {np.mean(per_off[30:40]):9.4f}"
                 + f" {np.mean(per_late[30:40]):11.4f} {at:>8}"
-                + f" {rc.trips:5d}  [{ulo:5.1f},{uhi:5.1f}]  {at_s}"
+                + f" {rc.trips:5d} {'yes' if plain is not None else 'no':>7} {chan:>8}"
+                + f"  [{ulo:5.1f},{uhi:5.1f}]  {at_s}"
             )
 
 

@@ -133,6 +133,15 @@ def run(model, label: str, designs, order: int | None, W_m=None, settings="bench
                 f"    structure polish (3 blocks, its grid): µ {sp['before']:.4f} → {sp['after']:.4f}"
             )
         print(f"    synthesis plant with the creep: {d.synthesis_creep}")
+        if d.reference_addon:
+            cands = "; ".join(
+                f"rate {c['rate_hz']:.3g} Hz: µ {c['mu']:.4f}"
+                for c in d.reference_addon["candidates"]
+            )
+            print(
+                f"    reference add-on: {d.reference_addon['outcome']}"
+                + (f" [{cands}]" if cands else "")
+            )
         if s["proof_notes"]:
             print(f"    why not: {s['proof_notes']}")
         ROWS.append(

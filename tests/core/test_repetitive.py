@@ -232,3 +232,30 @@ def test_learns_on_a_loop_with_resonant_tone_terms_through_an_output_step():
     u = res.u[n_lead : n - 256]
     assert 10.0 < u.min() and u.max() < 80.0  # far off the rails (it diverged there)
     assert np.max(np.abs(np.diff(res.c[n_lead : n - 256]))) < 0.025
+
+
+def test_internal_model_channel_removes_what_the_table_cannot():
+    """RC learns what repeats; an output step and the tones the resonant terms have not yet
+    converged on do not. The internal-model channel (``observer=True``) removes those through
+    the model, so the periods after the step fall below what the table alone leaves. Measured
+    on two_modes_disturbed's true stage (periods 31-40 from rest, 9 s): 0.0160 µm without the
+    channel, 0.0087 with it (bounds 1.4× and the ratio 0.7 against the measured 0.54)."""
+    bench = pms.benches.named()["two_modes_disturbed"]
+    model = bench.stage
+    kw = {"reference_hz": 600.0, "variant": "inner", "reject_tones_hz": [120.0, 73.0]}
+    plain = pms.design_composite(model, FS, **kw)
+    channel = pms.design_composite(
+        model, FS, feedback_design=plain.feedback_design, observer=True, **kw
+    )
+    assert channel.observer is not None and plain.observer is None
+    means = {}
+    for lab, design in (("plain", plain), ("channel", channel)):
+        rc = pms.design_repetitive(
+            design, 100, harmonic_hz=600.0, model=model, model_error_hz=5000.0, rho_max=0.9
+        )
+        res, per, _, _ = _from_rest(bench, design, rc, 40)
+        means[lab] = float(np.mean(per[30:40]))
+        assert design.u_min <= res.u.min() and res.u.max() <= design.u_max
+        assert np.all(np.isfinite(res.u)) and np.all(np.isfinite(rc.table))
+    assert means["channel"] < 0.012  # measured 0.0087
+    assert means["channel"] < 0.7 * means["plain"]  # measured 0.0087 against 0.0160

@@ -189,5 +189,11 @@ def test_robust_design_options_are_the_shipped_settings():
     o["dk_options"]["patience"] = 99  # a copy: the table is not changed
     assert ROBUST_DESIGNS[600.0]["dk_options"]["patience"] == 3
     assert "reference_hz" not in robust_design_options(None)
+    # the reference-aware designs fall back on the paper-weights design with a resonator
+    for f in (20, 600):
+        assert robust_design_options(f)["reference_addon"] == {
+            k: v for k, v in ROBUST_DESIGNS[None].items()
+        }
+    assert "reference_addon" not in robust_design_options(None)
     with pytest.raises(ValueError, match="no robust design"):
         robust_design_options(100.0)

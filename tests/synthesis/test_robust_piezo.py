@@ -196,3 +196,51 @@ def test_structure_polish_proves_the_paper_like_600hz_design():
     assert d.robust_performance_proven and d.robust_stability_proven
     assert d.S_at_reference <= 0.05 and d.sampled_gain_range_stable
     assert d.K.nstates == 10
+
+
+def test_reference_addon_proves_the_base_design_with_a_resonator(model, W_m):
+    """The 20 Hz reference-aware design by one H∞ solve is not proven; with ``reference_addon``
+    the paper-weights D-K design (4 states, proven) plus a resonator at 20 Hz is, on the
+    reference-aware design's own P (its w1 has the 25× term at 20 Hz) and grid. Measured: the
+    H∞ design µ 1.636; the base µ 0.904; with the resonator at 3.33 / 1.67 / 0.83 / 0.42 /
+    0.21 Hz µ 0.940 / 0.912 / 0.910 / 0.909 / 0.934, the 0.42 Hz one kept (|S(j2π·20)| 0.0025).
+    Bounds: µ < 0.95 and |S| < 0.01, about 4 % and 4× above what is achieved."""
+    kw = {"model_error": W_m, "w1": paper_w1_rolloff(100.0), "reference_hz": 20.0}
+    plain = design_feedback(model, method="mixsyn", **kw)
+    assert not plain.robust_performance_proven
+    d = design_feedback(model, method="mixsyn", reference_addon={}, **kw)
+    log = d.reference_addon
+    assert log["reference_aware_mu"] == pytest.approx(plain.mu_check_peak, rel=1e-9)
+    assert (
+        "resonator at 20 Hz" in log["outcome"]
+        and "with a resonator" in d.summary()["reference_addon"]
+    )
+    assert d.robust_performance_proven and d.robust_stability_proven and d.sampled_gain_range_stable
+    assert d.S_at_reference < 0.01 and d.K.nstates == 4 + 2
+    assert d.mu_check_peak < 0.95
+    assert [c["mu"] for c in log["candidates"]] and all(
+        np.isnan(c["mu"]) or c["mu"] >= d.mu_check_peak - 1e-12 for c in log["candidates"]
+    )  # the lowest µ of the proven candidates is the one kept
+    # the proof is the reference-aware one: the same P, structure and grid, µ re-computed here
+    assert np.allclose(np.asarray(d.P.A), np.asarray(plain.P.A))
+    mu = closed_loop_mu(d.P, d.K, d.blocks, d.omega_check)[0]
+    assert float(mu.max()) == pytest.approx(d.mu_check_peak, rel=1e-6) and d.mu_check_peak < 1.0
+    w20 = 2j * np.pi * 20.0
+    assert abs(complex(d.weights["w1"](w20))) > 2 * abs(complex(paper_w1_rolloff(100.0)(w20)))
+
+
+def test_reference_addon_bad_input_is_refused(model, W_m):
+    with pytest.raises(ValueError, match="reference_hz"):
+        design_feedback(model, model_error=W_m, method="mixsyn", reference_addon={})
+    with pytest.raises(ValueError, match="dict"):
+        design_feedback(
+            model, model_error=W_m, method="mixsyn", reference_hz=20.0, reference_addon=4
+        )
+    with pytest.raises(ValueError, match="base design takes no"):
+        design_feedback(
+            model,
+            model_error=W_m,
+            method="mixsyn",
+            reference_hz=20.0,
+            reference_addon={"reference_hz": 600.0},
+        )

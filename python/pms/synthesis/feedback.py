@@ -10,7 +10,7 @@ survived (reported in :class:`FeedbackDesign`).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import control
 import numpy as np
@@ -48,6 +48,10 @@ _ROBUST_REFERENCE: dict = {
     "d_orders": (2,),
     "max_iter": 10,
     "dk_options": {"patience": 3},
+    # when that D-K does not prove, the paper-weights design with a resonator at the reference
+    # is tried (``reference_addon``): identified delay_2_mode's 20 Hz design went from proof µ
+    # 1.195 (D-K) to 0.94 (its 4-state paper-weights K, µ 0.935, plus the resonator)
+    "reference_addon": {"order": 4, **_ROBUST_COMMON},
 }
 ROBUST_DESIGNS: dict = {
     None: {"order": 4, **_ROBUST_COMMON},
@@ -130,6 +134,7 @@ class FeedbackDesign:
     dk_seconds: float = float("nan")
     structure_polish_mu: dict = field(default_factory=dict)
     synthesis_creep: bool | None = None
+    reference_addon: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
         """The design's figures for a report: γ, robust-performance µ, method, design margins
@@ -163,6 +168,8 @@ class FeedbackDesign:
         if self.reference_hz is not None:
             out["reference_hz"] = float(self.reference_hz)
             out["S_at_reference"] = float(self.S_at_reference)
+        if self.reference_addon:
+            out["reference_addon"] = self.reference_addon.get("outcome", "")
         return out
 
 
@@ -338,6 +345,7 @@ def design_feedback(
     model_error_base: str = "design",
     creep_in_plant: bool | None = None,
     synthesis_creep=None,
+    reference_addon: dict | None = None,
 ) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -420,6 +428,14 @@ def design_feedback(
     of weight |W_c| ≥ w_u + (1 + w_u)|W_m| (D-K on the two scalar blocks of one SISO loop does
     not converge: their optimal scales are nearly degenerate), and the proof is µ of the true
     three-block ``P``. ``dk_options`` go to :func:`dk_iteration` (e.g. ``{"patience": 3}``).
+    ``reference_addon`` (a dict of ``design_feedback`` keywords; needs ``reference_hz`` and a
+    model error): when the reference-aware design is not proven, a base design without the
+    reference weight is made with those keywords (and this call's weights, model error, grids
+    of the proof), a phase-compensated resonator at ``reference_hz`` is added to its K
+    (:func:`pms.design.tones.tone_rejection`, convergence rates min(f_ref/6, 25 Hz) × 1 … 1/16),
+    and each is proven on this design's own P, structure and grid; the proven one with the
+    lowest µ is returned instead (K gains the resonator's 2 states). ``reference_addon`` on the
+    result says what was tried (µ and |S(f_ref)| per rate) and the outcome.
     With ``structure_polish`` (and a model error) the polished K is then polished once more on
     the true three-block ``P`` (:func:`~pms.synthesis.polish.polish_statespace`: K's poles and
     B, C, D with every block's D-scale free at each of 450 frequencies, 0.001 Hz – 1 MHz, plus
@@ -459,6 +475,13 @@ def design_feedback(
     plant, < 1 ⇔ stable for every complex gain k_h(1 + w_u Δ), |Δ| ≤ 1).
     """
     args = dict(locals())  # for one design per synthesis plant (synthesis_creep)
+    if reference_addon is not None:
+        if not isinstance(reference_addon, dict):
+            raise ValueError(
+                "reference_addon must be a dict of design_feedback keywords (the base design's), "
+                f"got {type(reference_addon).__name__}"
+            )
+        return _with_reference_addon(args)
     t_start = time.perf_counter()
     if method not in ("dk", "mixsyn"):
         raise ValueError(f"method must be 'dk' or 'mixsyn', got {method!r}")
@@ -627,35 +650,30 @@ def design_feedback(
             f"(γ = {gamma:.4f}, K_full µ = {mu_full:.4f}, K_full states {K_full.nstates}): "
             "raise order"
         )
-    mu_chk = closed_loop_mu(P, K, blocks, omega_proof)[0]
-    mu_rs = rs_mu(K, omega_proof, P)
-    mu_cov = closed_loop_mu(Ps, K, sblocks, omega_proof)[0] if W_c is not None else mu_chk
-    mu_chk_peak, mu_rs_peak = float(mu_chk.max()), float(mu_rs.max())
-    s_ref = None
-    if reference_hz is not None:
-        wref = np.array([2 * np.pi * reference_hz])
-        g_true = freqresp(G_full, wref)[0, 0, 0] * np.exp(-1j * wref[0] * model.delay)
-        s_ref = float(abs(1.0 / (1.0 + hg.k_h * g_true * freqresp(K, wref)[0, 0, 0])))
-    sampled = _sampled_check(model, K, hg.k_h, fs, sampled_gains, reference_hz)
-    rp = bool(loop_stable and mu_chk_peak < 1.0)
-    rsp = bool(loop_stable and mu_rs_peak < 1.0)
-    if loop_stable and not rp:
-        f_pk = omega_proof[int(np.argmax(mu_chk))] / (2 * np.pi)
-        notes.append(
-            f"robust performance not proven: µ = {mu_chk_peak:.4f} ≥ 1 at {f_pk:.4g} Hz on the "
-            f"{len(omega_proof)}-point check grid (γ = {gamma:.4f}, K_full µ = {mu_full:.4f})"
-        )
-    if loop_stable and not rsp:
-        notes.append(f"robust stability not proven: µ_RS = {mu_rs_peak:.4f} ≥ 1")
-    if s_ref is not None and s_ref > s_ref_max:
-        rp = False
-        notes.append(f"|S(j2π·{reference_hz:g})| = {s_ref:.4f} > {s_ref_max:g}")
-    if not sampled["all_stable"]:
-        lo_r, hi_r = sampled["stable_range"]
-        notes.append(
-            f"sampled loop at {fs:g} Hz not stable over {sampled_gains[0]:g}–{sampled_gains[1]:g}"
-            f" × k_h (stable {lo_r:.4g}–{hi_r:.4g} × k_h)"
-        )
+    proof = _prove(
+        P,
+        K,
+        blocks,
+        omega_proof,
+        Ps=Ps,
+        sblocks=sblocks,
+        cover=W_c is not None,
+        G_full=G_full,
+        model=model,
+        k_h=hg.k_h,
+        reference_hz=reference_hz,
+        fs=fs,
+        sampled_gains=sampled_gains,
+        s_ref_max=s_ref_max,
+        gamma=gamma,
+        mu_full=mu_full,
+    )
+    notes += proof.pop("proof_notes")
+    rp, rsp, sampled = (
+        proof["robust_performance_proven"],
+        proof["robust_stability_proven"],
+        proof["sampled"],
+    )
     design = FeedbackDesign(
         K=K,
         K_full=K_full,
@@ -693,16 +711,16 @@ def design_feedback(
         blocks=blocks,
         omega_design=omega,
         omega_check=omega_proof,
-        mu_check=mu_chk,
-        mu_check_peak=mu_chk_peak,
-        mu_rs_check_peak=mu_rs_peak,
-        mu_cover_check_peak=float(mu_cov.max()),
+        mu_check=proof["mu_check"],
+        mu_check_peak=proof["mu_check_peak"],
+        mu_rs_check_peak=proof["mu_rs_check_peak"],
+        mu_cover_check_peak=proof["mu_cover_check_peak"],
         P_synthesis=Ps,
         robust_performance_proven=rp,
         robust_stability_proven=rsp,
         sampled_gain_range_stable=bool(sampled["all_stable"]),
         sampled=sampled,
-        S_at_reference=s_ref,
+        S_at_reference=proof["S_at_reference"],
         reference_hz=reference_hz,
         model_error=W_m,
         proof_notes=notes,
@@ -716,6 +734,264 @@ def design_feedback(
         err.design = design  # the unproven design, for inspection
         raise err
     return design
+
+
+#: design_feedback's settings that a reference add-on's base design shares with the design
+_SHARED_SETTINGS = (
+    "w1",
+    "w2",
+    "wr",
+    "wn",
+    "min_excursion",
+    "simplify",
+    "fast_hz",
+    "progress",
+    "model_error",
+    "fs",
+    "sampled_gains",
+    "s_ref_max",
+    "cover",
+    "model_error_base",
+    "creep_in_plant",
+)
+#: convergence rates of the resonator at the reference (Hz): f/6 (≤ 25 Hz), halved four times
+_ADDON_SCALES = (1.0, 0.5, 0.25, 0.125, 0.0625)
+
+
+def _with_reference_addon(args: dict) -> FeedbackDesign:
+    """``design_feedback(reference_addon=...)``: the reference-aware design, and when it is not
+    proven, the base design (no reference weight; ``reference_addon`` its own keywords, the
+    shared settings the caller's) with a phase-compensated resonator at the reference added to
+    its K (:func:`pms.design.tones.tone_rejection`: S(j2π f_ref) → ≈ 0 at the resonator's
+    convergence rate; each rate of ``_ADDON_SCALES`` × min(f_ref/6, 25 Hz) is tried), each proven
+    on the reference-aware design's own P, structure and independent grid. The candidate with
+    the lowest proof µ replaces the design when it is proven (robust performance and stability,
+    the sampled gain range); ``reference_addon`` on the result says what was tried and why."""
+    from pms.design.tones import tone_rejection  # design builds on synthesis, not the reverse
+
+    addon = dict(args.pop("reference_addon"))
+    model = args.pop("model")
+    ref = args["reference_hz"]
+    if ref is None or args["model_error"] is None:
+        raise ValueError(
+            "reference_addon needs reference_hz and a model_error (it is proven on both)"
+        )
+    if "reference_hz" in addon or "reference_addon" in addon:
+        raise ValueError(
+            "reference_addon: the base design takes no reference_hz or reference_addon"
+        )
+    t0 = time.perf_counter()
+    d = design_feedback(model, **{**args, "require_proof": False})
+    log: dict = {"reference_aware_mu": float(d.mu_check_peak), "candidates": []}
+    if _fully_proven(d):
+        log["outcome"] = "not needed: the reference-aware design is proven"
+    else:
+        base_args = {k: args[k] for k in _SHARED_SETTINGS}
+        base_args.update(addon)
+        try:
+            base = design_feedback(model, **base_args)
+        except DesignInfeasible as exc:
+            base = None
+            log["outcome"] = f"the base design is infeasible: {exc}"
+        new = None if base is None else _best_addon(d, base, model, args, log, tone_rejection)
+        if new is not None:
+            log["outcome"] = (
+                f"the base design (proof µ {base.mu_check_peak:.4f}, {base.K.nstates} states) "
+                f"with a resonator at {ref:g} Hz (rate {log['rate_hz']:.3g} Hz): proof µ "
+                f"{new.mu_check_peak:.4f}, |S(j2π·{ref:g})| {new.S_at_reference:.4f}; the "
+                f"reference-aware design left µ {log['reference_aware_mu']:.4f}"
+            )
+            d = new
+        elif base is not None:
+            tried = ", ".join(f"{c['mu']:.4f}" for c in log["candidates"]) or "none admissible"
+            log["base_mu"] = float(base.mu_check_peak)
+            log["outcome"] = (
+                f"not proven either way: reference-aware µ {log['reference_aware_mu']:.4f}; the "
+                f"base design (µ {base.mu_check_peak:.4f}) with a resonator: {tried}"
+            )
+        if new is None:
+            d.proof_notes = [*d.proof_notes, f"reference add-on: {log['outcome']}"]
+    d.reference_addon = log
+    d.seconds = time.perf_counter() - t0
+    if args["require_proof"] and not _fully_proven(d):
+        err = DesignInfeasible(
+            "design_feedback: the requirement is not met: " + "; ".join(d.proof_notes)
+        )
+        err.design = d
+        raise err
+    return d
+
+
+def _fully_proven(d: FeedbackDesign) -> bool:
+    return bool(
+        d.robust_performance_proven and d.robust_stability_proven and d.sampled_gain_range_stable
+    )
+
+
+def _best_addon(d, base, model, args, log, tone_rejection) -> FeedbackDesign | None:
+    """The proven base-plus-resonator design with the lowest proof µ on ``d``'s P, or None.
+    Every candidate is logged in ``log["candidates"]`` (rate, µ, |S| at the reference, or why
+    it was not admissible)."""
+    G_full = as_statespace(model.G(), "model.G()")
+    hg, ref = d.hysteresis, float(d.reference_hz)
+    cover = d.weights.get("w_cover") is not None
+    Ps = d.P_synthesis if d.P_synthesis is not None else d.P
+    sblocks = PIEZO_BLOCKS if cover else d.blocks
+    gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
+    best = None
+    for scale in _ADDON_SCALES:
+        rate = scale * min(ref / 6.0, 25.0)
+        entry = {"rate_hz": rate, "mu": float("nan")}
+        log["candidates"].append(entry)
+        try:
+            tr = tone_rejection(
+                hg.k_h * model.G(),
+                base.K,
+                [ref],
+                fs=args["fs"],
+                prewarp_hz=ref,
+                delay_s=float(getattr(model, "delay", 0.0)),
+                bandwidth_hz=rate,
+            )
+        except DesignInfeasible as exc:  # the resonator costs more phase margin than there is
+            entry["why"] = str(exc)
+            continue
+        K = tr.K
+        if not (_stable_K(K) and _stable_loop(d.P, K)):
+            entry["why"] = "K or F_l(P, K) unstable"
+            continue
+        mu = closed_loop_mu(Ps, K, sblocks, d.omega, check_stability=False)[0]
+        proof = _prove(
+            d.P,
+            K,
+            d.blocks,
+            d.omega_check,
+            Ps=Ps,
+            sblocks=sblocks,
+            cover=cover,
+            G_full=G_full,
+            model=model,
+            k_h=hg.k_h,
+            reference_hz=ref,
+            fs=args["fs"],
+            sampled_gains=args["sampled_gains"],
+            s_ref_max=args["s_ref_max"],
+            gamma=base.gamma,
+            mu_full=float(mu.max()),
+        )
+        entry.update(mu=proof["mu_check_peak"], S_ref=proof["S_at_reference"])
+        stable = [_feedback_stable(G_full, K, k) for k in gains]
+        ok = all(stable) and all(
+            proof[k]
+            for k in (
+                "robust_performance_proven",
+                "robust_stability_proven",
+                "sampled_gain_range_stable",
+            )
+        )
+        if ok and (best is None or proof["mu_check_peak"] < best[2]["mu_check_peak"]):
+            best = (K, mu, proof, rate, stable)
+    if best is None:
+        return None
+    K, mu, proof, rate, stable = best
+    log["rate_hz"] = rate
+    proof = dict(proof)
+    notes = proof.pop("proof_notes")
+    return replace(
+        d,
+        K=K,
+        K_full=K,  # no reduction: the base design's reduced K plus the resonator's 2 states
+        mu_peak=float(mu.max()),
+        mu_peak_full=float(mu.max()),
+        mu=mu,
+        gamma=base.gamma,
+        history=base.history,
+        margins=loop_margins(G_full, K, hg.k_h),
+        robust_stability={
+            "gains": gains,
+            "stable": stable,
+            "all_stable": bool(all(stable)),
+            "mu_peak": float(_rs_mu(d.P, K, d.blocks, d.omega).max()),
+        },
+        proof_notes=notes,
+        structure_polish_mu={},
+        dk_seconds=d.dk_seconds + base.dk_seconds,
+        synthesis_creep=base.synthesis_creep,
+        **proof,
+    )
+
+
+def _rs_mu(P, K, blocks, w) -> np.ndarray:
+    """Robust-stability µ of F_l(P, K) on ``w``: the uncertainty blocks (all but the last)."""
+    nunc = sum(b[0] for b in blocks[:-1])
+    M = freqresp(lft_lower(P, K, 1, 1), w)[:, :nunc, :nunc]
+    return mu_upper_bound(M, blocks[:-1])[0]
+
+
+def _prove(
+    P,
+    K,
+    blocks,
+    omega_proof,
+    *,
+    Ps,
+    sblocks,
+    cover,
+    G_full,
+    model,
+    k_h,
+    reference_hz,
+    fs,
+    sampled_gains,
+    s_ref_max,
+    gamma,
+    mu_full,
+) -> dict:
+    """The proof of a K whose loop F_l(P, K) is stable, on the independent grid: the
+    FeedbackDesign fields (µ of P's structure, of its uncertainty blocks alone, of the
+    synthesis plant's cover; |S| at the reference with the full G and its delay at k_h; the
+    sampled loop over ``sampled_gains``; the flags) and ``proof_notes``, why a flag is False."""
+    notes = []
+    mu_chk = closed_loop_mu(P, K, blocks, omega_proof)[0]
+    mu_rs = _rs_mu(P, K, blocks, omega_proof)
+    mu_cov = closed_loop_mu(Ps, K, sblocks, omega_proof)[0] if cover else mu_chk
+    mu_chk_peak, mu_rs_peak = float(mu_chk.max()), float(mu_rs.max())
+    s_ref = None
+    if reference_hz is not None:
+        wref = np.array([2 * np.pi * reference_hz])
+        g_true = freqresp(G_full, wref)[0, 0, 0] * np.exp(-1j * wref[0] * model.delay)
+        s_ref = float(abs(1.0 / (1.0 + k_h * g_true * freqresp(K, wref)[0, 0, 0])))
+    sampled = _sampled_check(model, K, k_h, fs, sampled_gains, reference_hz)
+    rp, rsp = mu_chk_peak < 1.0, mu_rs_peak < 1.0
+    if not rp:
+        f_pk = omega_proof[int(np.argmax(mu_chk))] / (2 * np.pi)
+        notes.append(
+            f"robust performance not proven: µ = {mu_chk_peak:.4f} ≥ 1 at {f_pk:.4g} Hz on the "
+            f"{len(omega_proof)}-point check grid (γ = {gamma:.4f}, K_full µ = {mu_full:.4f})"
+        )
+    if not rsp:
+        notes.append(f"robust stability not proven: µ_RS = {mu_rs_peak:.4f} ≥ 1")
+    if s_ref is not None and s_ref > s_ref_max:
+        rp = False
+        notes.append(f"|S(j2π·{reference_hz:g})| = {s_ref:.4f} > {s_ref_max:g}")
+    if not sampled["all_stable"]:
+        lo_r, hi_r = sampled["stable_range"]
+        notes.append(
+            f"sampled loop at {fs:g} Hz not stable over {sampled_gains[0]:g}–{sampled_gains[1]:g}"
+            f" × k_h (stable {lo_r:.4g}–{hi_r:.4g} × k_h)"
+        )
+    return {
+        "mu_check": mu_chk,
+        "mu_check_peak": mu_chk_peak,
+        "mu_rs_check_peak": mu_rs_peak,
+        "mu_cover_check_peak": float(mu_cov.max()),
+        "S_at_reference": s_ref,
+        "sampled": sampled,
+        "robust_performance_proven": bool(rp),
+        "robust_stability_proven": bool(rsp),
+        "sampled_gain_range_stable": bool(sampled["all_stable"]),
+        "proof_notes": notes,
+    }
 
 
 def _best_of_synthesis_plants(args, syn_creep, creep_in_plant) -> FeedbackDesign:
