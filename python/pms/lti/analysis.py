@@ -76,8 +76,16 @@ def loop_margins(G, K, k: float = 1.0) -> dict:
     L = control.ss(k * control.ss(G) * control.ss(K))
     cl = control.feedback(L, 1)
     stable = bool(np.all(np.linalg.eigvals(np.asarray(cl.A)).real < 0)) if cl.nstates else True
-    with np.errstate(over="ignore", invalid="ignore"):  # its polynomial step on high orders
-        gm, pm, _, _, wc, _ = control.stability_margins(L, returnall=False)
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # its polynomial step on high orders
+            gm, pm, _, _, wc, _ = control.stability_margins(L, returnall=False)
+    except np.linalg.LinAlgError:
+        # python-control finds the crossings as roots of L's polynomials, which overflow for
+        # high orders (a 30-state K on a 16-state G: "Array must not contain infs or NaNs");
+        # then on a dense grid (0.001 Hz – 1 MHz, 0.1 % spacing) from the state space
+        f = np.logspace(-3, 6, 20001)
+        gm, pm, _, fc = margins_from_response(freqresp_hz(L, f), 2 * np.pi * f)
+        wc = 2 * np.pi * fc if fc > 0 else np.nan
 
     def absS(f):
         Lj = complex(freqresp_hz(L, np.array([f]))[0])
