@@ -244,3 +244,18 @@ def test_reference_addon_bad_input_is_refused(model, W_m):
             reference_hz=20.0,
             reference_addon={"reference_hz": 600.0},
         )
+
+
+def test_a_pickle_from_before_a_field_existed_loads_with_its_default(model):
+    """FeedbackDesign pickles as a dataclass: one written before ``reference_addon`` existed
+    (its state without the key) loads with the field's default, and summary() works."""
+    import pickle
+
+    d = design_feedback(model, method="mixsyn")
+    state = dict(d.__dict__)
+    del state["reference_addon"]
+    old = object.__new__(type(d))
+    old.__setstate__(state)
+    assert old.reference_addon == {} and "reference_addon" not in old.summary()
+    again = pickle.loads(pickle.dumps(old))
+    assert again.summary() == old.summary()

@@ -10,7 +10,7 @@ survived (reported in :class:`FeedbackDesign`).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
 
 import control
 import numpy as np
@@ -135,6 +135,16 @@ class FeedbackDesign:
     structure_polish_mu: dict = field(default_factory=dict)
     synthesis_creep: bool | None = None
     reference_addon: dict = field(default_factory=dict)
+
+    def __setstate__(self, state: dict) -> None:
+        # a pickle from before a field existed loads with that field's default
+        for f in fields(self):
+            if f.name not in state:
+                if f.default is not MISSING:
+                    state[f.name] = f.default
+                elif f.default_factory is not MISSING:
+                    state[f.name] = f.default_factory()
+        self.__dict__.update(state)
 
     def summary(self) -> dict:
         """The design's figures for a report: γ, robust-performance µ, method, design margins
