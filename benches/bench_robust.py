@@ -133,6 +133,8 @@ def run(model, label: str, designs, order: int | None, W_m=None, settings="bench
                 f"    structure polish (3 blocks, its grid): µ {sp['before']:.4f} → {sp['after']:.4f}"
             )
         print(f"    synthesis plant with the creep: {d.synthesis_creep}")
+        if d.order_note:
+            print(f"    order: {d.order_note}")
         if d.reference_addon:
             cands = "; ".join(
                 f"rate {c['rate_hz']:.3g} Hz: µ {c['mu']:.4f}"

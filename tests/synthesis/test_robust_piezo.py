@@ -259,3 +259,33 @@ def test_a_pickle_from_before_a_field_existed_loads_with_its_default(model):
     assert old.reference_addon == {} and "reference_addon" not in old.summary()
     again = pickle.loads(pickle.dumps(old))
     assert again.summary() == old.summary()
+
+
+@pytest.mark.slow
+def test_identified_two_modes_paper_weights_ship_the_full_order_controller():
+    """two_modes_disturbed identified from its own recording (as benches/bench_robust.py does:
+    noise seeds 1001, 1002, …) with its own W_m: the 4-state reductions of the paper-weights
+    D-K are not proven (µ 1.60), the full-order K is (measured µ 0.768, 25 states, |S(20 Hz)|
+    0.040), and ``full_order_fallback`` (in ROBUST_DESIGNS) ships it and says why. ≈ 3 min."""
+    from pms.identify import identify
+    from pms.synthesis import robust_design_options
+
+    bench = pms.benches.named()["two_modes_disturbed"]
+    calls = [0]
+
+    def play(u):
+        calls[0] += 1
+        return bench.simulate(np.asarray(u, float), 20000.0, noise=True, seed=1000 + calls[0])
+
+    ident = identify(play, 20000.0, u_min=float(bench.u_min), u_max=float(bench.u_max))
+    d = design_feedback(
+        ident.model,
+        model_error=ident.W_m,
+        model_error_base="model",
+        **robust_design_options(None),
+    )
+    assert d.robust_performance_proven and d.robust_stability_proven
+    assert d.sampled_gain_range_stable and d.margins["S_20hz"] <= 0.12
+    assert d.mu_check_peak < 0.85  # measured 0.768
+    assert d.K.nstates > 4 and "reduction is not proven" in d.summary()["order_note"]
+    assert d.K is d.K_full

@@ -40,8 +40,13 @@ __all__ = ["ROBUST_DESIGNS", "FeedbackDesign", "design_feedback", "robust_design
 #: The settings that prove robust performance with a model error W_m (benches/bench_robust.py
 #: ``DESIGNS``; on the identified paper bench with its own W_m, ``model_error_base="model"``:
 #: proof µ 0.85 / 0.79 / 0.90), by reference frequency (None: the paper's weights). Every one
-#: uses w1 = ``paper_w1_rolloff(100)`` and the polish on the true three-block structure.
-_ROBUST_COMMON: dict = {"structure_polish": True, "synthesis_creep": (True, False)}
+#: uses w1 = ``paper_w1_rolloff(100)``, the polish on the true three-block structure, and
+#: K_full where the reduction is what fails (``full_order_fallback``).
+_ROBUST_COMMON: dict = {
+    "structure_polish": True,
+    "synthesis_creep": (True, False),
+    "full_order_fallback": True,
+}
 #: the reference-aware designs add a resonant term to w1 and iterate D-K on order-2 D-scales
 _ROBUST_REFERENCE: dict = {
     **_ROBUST_COMMON,
@@ -135,6 +140,7 @@ class FeedbackDesign:
     structure_polish_mu: dict = field(default_factory=dict)
     synthesis_creep: bool | None = None
     reference_addon: dict = field(default_factory=dict)
+    order_note: str = ""
 
     def __setstate__(self, state: dict) -> None:
         # a pickle from before a field existed loads with that field's default
@@ -180,6 +186,8 @@ class FeedbackDesign:
             out["S_at_reference"] = float(self.S_at_reference)
         if self.reference_addon:
             out["reference_addon"] = self.reference_addon.get("outcome", "")
+        if self.order_note:
+            out["order_note"] = self.order_note
         return out
 
 
@@ -356,6 +364,7 @@ def design_feedback(
     creep_in_plant: bool | None = None,
     synthesis_creep=None,
     reference_addon: dict | None = None,
+    full_order_fallback: bool = False,
 ) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -446,6 +455,10 @@ def design_feedback(
     and each is proven on this design's own P, structure and grid; the proven one with the
     lowest µ is returned instead (K gains the resonator's 2 states). ``reference_addon`` on the
     result says what was tried (µ and |S(f_ref)| per rate) and the outcome.
+    ``full_order_fallback``: when the reduced K is not proven but the full-order D-K controller
+    K_full is (on the same P, grid, sector and sampled gains), K_full ships and ``order_note``
+    says so with both µ (identified two_modes_disturbed, paper weights: the 4-state reduction
+    µ 1.60, K_full with 25 states 0.77).
     With ``structure_polish`` (and a model error) the polished K is then polished once more on
     the true three-block ``P`` (:func:`~pms.synthesis.polish.polish_statespace`: K's poles and
     B, C, D with every block's D-scale free at each of 450 frequencies, 0.001 Hz – 1 MHz, plus
@@ -589,12 +602,16 @@ def design_feedback(
     # candidate and keep the one whose *reduced* controller has the smallest µ
     t_dk = time.perf_counter()
     best: _Reduced | None = None
-    for cand in _synthesise(Ps, method, omega, max_iter, d_orders, progress, sblocks, dk_options):
+    cands = _synthesise(Ps, method, omega, max_iter, d_orders, progress, sblocks, dk_options)
+    for cand in cands:
         K, mu = _best_reduction(Ps, cand.K_full, order, omega, G_syn, hg.k_h, fast_hz, sblocks)
         if best is None or mu.max() < best.mu.max():
             best = _Reduced(K, mu, cand)
     dk_seconds = time.perf_counter() - t_dk
     K, mu, K_full = best.K, best.mu, best.source.K_full
+    # for full_order_fallback: the K_full whose reduction won, then the two of lowest µ
+    fulls = [K_full] + [c.K_full for c in sorted(cands, key=lambda c: c.mu_full)]
+    fulls = [k for i, k in enumerate(fulls) if all(k is not q for q in fulls[:i])][:3]
     gamma, history = best.source.gamma, best.source.history
     gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
 
@@ -639,6 +656,18 @@ def design_feedback(
     mu_full = float(
         closed_loop_mu(Ps, K_full, sblocks, omega_check, check_stability=False)[0].max()
     )
+    order_note = ""
+    if full_order_fallback and not (_stable_K(K) and _stable_loop(P, K)):
+        # no reduction to ``order`` states is a stable controller of a stable loop: K_full
+        # (identified two_modes_disturbed, paper weights, on the plant with the creep)
+        ok = [k for k in fulls if _stable_K(k) and _stable_loop(P, k)]
+        if ok:
+            K = K_full = ok[0]
+            order_note = (
+                f"no {order}-state reduction is a stable K of a stable loop; "
+                f"K_full ({K_full.nstates} states) ships"
+            )
+            mu = closed_loop_mu(Ps, K, sblocks, omega_check, check_stability=False)[0]
     if not _stable_K(K):
         # never ship an unstable K: a stable loop with it is no controller the firmware runs
         poles = np.linalg.eigvals(np.asarray(K.A, float))
@@ -738,7 +767,24 @@ def design_feedback(
         dk_seconds=dk_seconds,
         structure_polish_mu=sp_log,
         synthesis_creep=None if W_m is None or not cover else bool(syn_creep[0]),
+        order_note=order_note,
     )
+    if full_order_fallback and not _fully_proven(design) and K is not K_full:
+        # the reduction is what fails (a K_full proven): ship the proven K_full of lowest µ,
+        # and say why it is so large
+        proven = []
+        for k in fulls:
+            full, _ = _with_controller(design, k, model, fs, sampled_gains, s_ref_max)
+            if full is not None and _fully_proven(full):
+                proven.append(full)
+        if proven:
+            full = min(proven, key=lambda x: x.mu_check_peak)
+            full.order_note = (
+                f"the {K.nstates}-state reduction is not proven (µ {design.mu_check_peak:.4f}); "
+                f"K_full ({full.K.nstates} states, µ {full.mu_check_peak:.4f}) ships"
+            )
+            design = full
+            rp, rsp, sampled, notes = True, True, full.sampled, []
     if require_proof and not (rp and rsp and sampled["all_stable"]):
         err = DesignInfeasible("design_feedback: the requirement is not met: " + "; ".join(notes))
         err.design = design  # the unproven design, for inspection
@@ -842,12 +888,7 @@ def _best_addon(d, base, model, args, log, tone_rejection) -> FeedbackDesign | N
     """The proven base-plus-resonator design with the lowest proof µ on ``d``'s P, or None.
     Every candidate is logged in ``log["candidates"]`` (rate, µ, |S| at the reference, or why
     it was not admissible)."""
-    G_full = as_statespace(model.G(), "model.G()")
     hg, ref = d.hysteresis, float(d.reference_hz)
-    cover = d.weights.get("w_cover") is not None
-    Ps = d.P_synthesis if d.P_synthesis is not None else d.P
-    sblocks = PIEZO_BLOCKS if cover else d.blocks
-    gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
     best = None
     for scale in _ADDON_SCALES:
         rate = scale * min(ref / 6.0, 25.0)
@@ -866,56 +907,64 @@ def _best_addon(d, base, model, args, log, tone_rejection) -> FeedbackDesign | N
         except DesignInfeasible as exc:  # the resonator costs more phase margin than there is
             entry["why"] = str(exc)
             continue
-        K = tr.K
-        if not (_stable_K(K) and _stable_loop(d.P, K)):
-            entry["why"] = "K or F_l(P, K) unstable"
+        cand, why = _with_controller(
+            d, tr.K, model, args["fs"], args["sampled_gains"], args["s_ref_max"], base
+        )
+        if cand is None:
+            entry["why"] = why
             continue
-        mu = closed_loop_mu(Ps, K, sblocks, d.omega, check_stability=False)[0]
-        proof = _prove(
-            d.P,
-            K,
-            d.blocks,
-            d.omega_check,
-            Ps=Ps,
-            sblocks=sblocks,
-            cover=cover,
-            G_full=G_full,
-            model=model,
-            k_h=hg.k_h,
-            reference_hz=ref,
-            fs=args["fs"],
-            sampled_gains=args["sampled_gains"],
-            s_ref_max=args["s_ref_max"],
-            gamma=base.gamma,
-            mu_full=float(mu.max()),
-        )
-        entry.update(mu=proof["mu_check_peak"], S_ref=proof["S_at_reference"])
-        stable = [_feedback_stable(G_full, K, k) for k in gains]
-        ok = all(stable) and all(
-            proof[k]
-            for k in (
-                "robust_performance_proven",
-                "robust_stability_proven",
-                "sampled_gain_range_stable",
-            )
-        )
-        if ok and (best is None or proof["mu_check_peak"] < best[2]["mu_check_peak"]):
-            best = (K, mu, proof, rate, stable)
+        entry.update(mu=cand.mu_check_peak, S_ref=cand.S_at_reference)
+        if _fully_proven(cand) and (best is None or cand.mu_check_peak < best[0].mu_check_peak):
+            best = (cand, rate)
     if best is None:
         return None
-    K, mu, proof, rate, stable = best
-    log["rate_hz"] = rate
-    proof = dict(proof)
+    log["rate_hz"] = best[1]
+    return best[0]
+
+
+def _with_controller(d, K, model, fs, sampled_gains, s_ref_max, source=None):
+    """(``d`` with the controller K and its proof on d's P, structure and grids; None and why
+    when K or F_l(P, K) is unstable). ``source``: the design K comes from (its γ, history and
+    D-K time are carried; default ``d``). K_full is K itself (no reduction)."""
+    source = d if source is None else source
+    if not (_stable_K(K) and _stable_loop(d.P, K)):
+        return None, "K or F_l(P, K) unstable"
+    G_full = as_statespace(model.G(), "model.G()")
+    hg = d.hysteresis
+    cover = d.weights.get("w_cover") is not None
+    Ps = d.P_synthesis if d.P_synthesis is not None else d.P
+    sblocks = PIEZO_BLOCKS if cover else d.blocks
+    gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
+    mu = closed_loop_mu(Ps, K, sblocks, d.omega, check_stability=False)[0]
+    proof = _prove(
+        d.P,
+        K,
+        d.blocks,
+        d.omega_check,
+        Ps=Ps,
+        sblocks=sblocks,
+        cover=cover,
+        G_full=G_full,
+        model=model,
+        k_h=hg.k_h,
+        reference_hz=d.reference_hz,
+        fs=fs,
+        sampled_gains=sampled_gains,
+        s_ref_max=s_ref_max,
+        gamma=source.gamma,
+        mu_full=float(mu.max()),
+    )
+    stable = [_feedback_stable(G_full, K, k) for k in gains]
     notes = proof.pop("proof_notes")
-    return replace(
+    new = replace(
         d,
         K=K,
-        K_full=K,  # no reduction: the base design's reduced K plus the resonator's 2 states
+        K_full=K,
         mu_peak=float(mu.max()),
         mu_peak_full=float(mu.max()),
         mu=mu,
-        gamma=base.gamma,
-        history=base.history,
+        gamma=source.gamma,
+        history=source.history,
         margins=loop_margins(G_full, K, hg.k_h),
         robust_stability={
             "gains": gains,
@@ -924,11 +973,14 @@ def _best_addon(d, base, model, args, log, tone_rejection) -> FeedbackDesign | N
             "mu_peak": float(_rs_mu(d.P, K, d.blocks, d.omega).max()),
         },
         proof_notes=notes,
-        structure_polish_mu={},
-        dk_seconds=d.dk_seconds + base.dk_seconds,
-        synthesis_creep=base.synthesis_creep,
+        structure_polish_mu={} if source is not d else d.structure_polish_mu,
+        dk_seconds=d.dk_seconds + (source.dk_seconds if source is not d else 0.0),
+        synthesis_creep=source.synthesis_creep,
         **proof,
     )
+    if not all(stable):
+        new.robust_performance_proven = False
+    return new, ""
 
 
 def _rs_mu(P, K, blocks, w) -> np.ndarray:
@@ -1006,8 +1058,10 @@ def _prove(
 
 def _best_of_synthesis_plants(args, syn_creep, creep_in_plant) -> FeedbackDesign:
     """One whole design per synthesis plant of ``syn_creep`` (D-K, reduction, polish, structure
-    polish, proof), the one with the lower µ of F_l(P, K) on the polish grid (the proof's plant
-    P is the same for all; the proof grid stays independent) returned, with the seconds of all
+    polish, proof), the proven one of the requested order before a proven K_full
+    (``full_order_fallback``) before an unproven one, and of equals the one with the lower µ
+    of F_l(P, K) on the polish grid (the proof's plant P is the same for all; the proof grid
+    stays independent) returned, with the seconds of all
     in ``seconds`` and ``dk_seconds``. A plant whose design raises DesignInfeasible loses; when
     all do, the last error is raised."""
     model = args.pop("model")
@@ -1021,7 +1075,9 @@ def _best_of_synthesis_plants(args, syn_creep, creep_in_plant) -> FeedbackDesign
             err = e
             continue
         score = float(closed_loop_mu(d.P, d.K, d.blocks, d.omega, check_stability=False)[0].max())
-        designs.append((score, d))
+        # a proven design first, and of those one with the requested order (not a K_full that
+        # full_order_fallback shipped), then the lower µ
+        designs.append(((not _fully_proven(d), bool(d.order_note), score), d))
     if not designs:
         raise err
     best = min(designs, key=lambda x: x[0])[1]
