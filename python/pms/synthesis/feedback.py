@@ -53,9 +53,10 @@ _ROBUST_REFERENCE: dict = {
     "d_orders": (2,),
     "max_iter": 10,
     "dk_options": {"patience": 3},
-    # when that D-K does not prove, the paper-weights design with a resonator at the reference
-    # is tried (``reference_addon``): identified delay_2_mode's 20 Hz design went from proof µ
-    # 1.195 (D-K) to 0.94 (its 4-state paper-weights K, µ 0.935, plus the resonator)
+    # when that D-K does not prove, D-K on order-4 D-scales (identified delay_2_mode, 600 Hz:
+    # µ 1.532 → 0.9685, 8 states), then the paper-weights design with a resonator at the
+    # reference (``reference_addon``; delay_2_mode 20 Hz: µ 1.195 → 0.9425, 6 states)
+    "retry": [{"d_orders": (4,), "max_iter": 12, "dk_options": {"patience": 4}}],
     "reference_addon": {"order": 4, **_ROBUST_COMMON},
 }
 ROBUST_DESIGNS: dict = {
@@ -80,7 +81,10 @@ def robust_design_options(reference_hz: float | None = None) -> dict:
             f"no robust design for reference_hz = {reference_hz!r}; there are "
             f"{sorted(k for k in ROBUST_DESIGNS if k is not None)} Hz and None"
         )
-    opts = {k: (dict(v) if isinstance(v, dict) else v) for k, v in ROBUST_DESIGNS[key].items()}
+    opts = {
+        k: dict(v) if isinstance(v, dict) else [dict(x) for x in v] if isinstance(v, list) else v
+        for k, v in ROBUST_DESIGNS[key].items()
+    }
     opts["w1"] = paper_w1_rolloff(100.0)
     if key is not None:
         opts["reference_hz"] = key
@@ -141,6 +145,7 @@ class FeedbackDesign:
     synthesis_creep: bool | None = None
     reference_addon: dict = field(default_factory=dict)
     order_note: str = ""
+    retries: list = field(default_factory=list)
 
     def __setstate__(self, state: dict) -> None:
         # a pickle from before a field existed loads with that field's default
@@ -188,6 +193,11 @@ class FeedbackDesign:
             out["reference_addon"] = self.reference_addon.get("outcome", "")
         if self.order_note:
             out["order_note"] = self.order_note
+        if self.retries:
+            out["retries"] = "; ".join(
+                f"{r['options']}: µ {r['mu']:.4f}" + (" proven" if r.get("proven") else "")
+                for r in self.retries
+            )
         return out
 
 
@@ -365,6 +375,7 @@ def design_feedback(
     synthesis_creep=None,
     reference_addon: dict | None = None,
     full_order_fallback: bool = False,
+    retry: list | None = None,
 ) -> FeedbackDesign:
     """H∞ / µ feedback controller K_FB for a piezo model (paper §4.1 and §5.2).
 
@@ -455,6 +466,9 @@ def design_feedback(
     and each is proven on this design's own P, structure and grid; the proven one with the
     lowest µ is returned instead (K gains the resonator's 2 states). ``reference_addon`` on the
     result says what was tried (µ and |S(f_ref)| per rate) and the outcome.
+    ``retry`` (a list of dicts of keyword overrides): when the design is not proven, each is
+    tried in turn (a whole design with the overrides) until one is; the proven one, or else the
+    one of lowest µ, is kept (``retries`` on the result: µ of each). Before the reference add-on.
     ``full_order_fallback``: when the reduced K is not proven but the full-order D-K controller
     K_full is (on the same P, grid, sector and sampled gains), K_full ships and ``order_note``
     says so with both µ (identified two_modes_disturbed, paper weights: the 4-state reduction
@@ -498,13 +512,20 @@ def design_feedback(
     plant, < 1 ⇔ stable for every complex gain k_h(1 + w_u Δ), |Δ| ≤ 1).
     """
     args = dict(locals())  # for one design per synthesis plant (synthesis_creep)
-    if reference_addon is not None:
-        if not isinstance(reference_addon, dict):
-            raise ValueError(
-                "reference_addon must be a dict of design_feedback keywords (the base design's), "
-                f"got {type(reference_addon).__name__}"
-            )
-        return _with_reference_addon(args)
+    if reference_addon is not None and not isinstance(reference_addon, dict):
+        raise ValueError(
+            "reference_addon must be a dict of design_feedback keywords (the base design's), "
+            f"got {type(reference_addon).__name__}"
+        )
+    if retry is not None and not (
+        isinstance(retry, (list, tuple))
+        and all(isinstance(x, dict) and "retry" not in x for x in retry)
+    ):
+        raise ValueError(
+            f"retry must be a list of dicts of design_feedback keywords, got {retry!r}"
+        )
+    if reference_addon is not None or retry:
+        return _with_fallbacks(args)
     t_start = time.perf_counter()
     if method not in ("dk", "mixsyn"):
         raise ValueError(f"method must be 'dk' or 'mixsyn', got {method!r}")
@@ -814,60 +835,83 @@ _SHARED_SETTINGS = (
 _ADDON_SCALES = (1.0, 0.5, 0.25, 0.125, 0.0625)
 
 
-def _with_reference_addon(args: dict) -> FeedbackDesign:
-    """``design_feedback(reference_addon=...)``: the reference-aware design, and when it is not
-    proven, the base design (no reference weight; ``reference_addon`` its own keywords, the
-    shared settings the caller's) with a phase-compensated resonator at the reference added to
-    its K (:func:`pms.design.tones.tone_rejection`: S(j2π f_ref) → ≈ 0 at the resonator's
-    convergence rate; each rate of ``_ADDON_SCALES`` × min(f_ref/6, 25 Hz) is tried), each proven
-    on the reference-aware design's own P, structure and independent grid. The candidate with
-    the lowest proof µ replaces the design when it is proven (robust performance and stability,
-    the sampled gain range); ``reference_addon`` on the result says what was tried and why."""
+def _with_fallbacks(args: dict) -> FeedbackDesign:
+    """``design_feedback(retry=..., reference_addon=...)``: the design; when it is not proven,
+    each ``retry`` entry (keyword overrides, e.g. another D-scale order) in turn, keeping the
+    proven one or else the lowest µ; when still not proven, the reference add-on: the base
+    design (no reference weight; ``reference_addon`` its own keywords, the shared settings the
+    caller's) with a phase-compensated resonator at the reference added to its K
+    (:func:`pms.design.tones.tone_rejection`: S(j2π f_ref) → ≈ 0 at the resonator's convergence
+    rate; each rate of ``_ADDON_SCALES`` × min(f_ref/6, 25 Hz) is tried), each proven on the
+    reference-aware design's own P, structure and independent grid; the proven candidate with
+    the lowest proof µ replaces the design. ``retries`` and ``reference_addon`` on the result
+    say what was tried and why."""
     from pms.design.tones import tone_rejection  # design builds on synthesis, not the reverse
 
-    addon = dict(args.pop("reference_addon"))
+    retry = list(args.pop("retry") or [])
+    addon = args.pop("reference_addon")
     model = args.pop("model")
     ref = args["reference_hz"]
-    if ref is None or args["model_error"] is None:
-        raise ValueError(
-            "reference_addon needs reference_hz and a model_error (it is proven on both)"
-        )
-    if "reference_hz" in addon or "reference_addon" in addon:
-        raise ValueError(
-            "reference_addon: the base design takes no reference_hz or reference_addon"
-        )
+    if addon is not None:
+        addon = dict(addon)
+        if ref is None or args["model_error"] is None:
+            raise ValueError(
+                "reference_addon needs reference_hz and a model_error (it is proven on both)"
+            )
+        if "reference_hz" in addon or "reference_addon" in addon or "retry" in addon:
+            raise ValueError(
+                "reference_addon: the base design takes no reference_hz, reference_addon or retry"
+            )
     t0 = time.perf_counter()
-    d = design_feedback(model, **{**args, "require_proof": False})
-    log: dict = {"reference_aware_mu": float(d.mu_check_peak), "candidates": []}
-    if _fully_proven(d):
-        log["outcome"] = "not needed: the reference-aware design is proven"
-    else:
-        base_args = {k: args[k] for k in _SHARED_SETTINGS}
-        base_args.update(addon)
+    plain = {**args, "require_proof": False}
+    d = design_feedback(model, **plain)
+    retries = []
+    for over in retry:
+        if _fully_proven(d):
+            break
         try:
-            base = design_feedback(model, **base_args)
+            d2 = design_feedback(model, **{**plain, **over})
         except DesignInfeasible as exc:
-            base = None
-            log["outcome"] = f"the base design is infeasible: {exc}"
-        new = None if base is None else _best_addon(d, base, model, args, log, tone_rejection)
-        if new is not None:
-            log["outcome"] = (
-                f"the base design (proof µ {base.mu_check_peak:.4f}, {base.K.nstates} states) "
-                f"with a resonator at {ref:g} Hz (rate {log['rate_hz']:.3g} Hz): proof µ "
-                f"{new.mu_check_peak:.4f}, |S(j2π·{ref:g})| {new.S_at_reference:.4f}; the "
-                f"reference-aware design left µ {log['reference_aware_mu']:.4f}"
-            )
-            d = new
-        elif base is not None:
-            tried = ", ".join(f"{c['mu']:.4f}" for c in log["candidates"]) or "none admissible"
-            log["base_mu"] = float(base.mu_check_peak)
-            log["outcome"] = (
-                f"not proven either way: reference-aware µ {log['reference_aware_mu']:.4f}; the "
-                f"base design (µ {base.mu_check_peak:.4f}) with a resonator: {tried}"
-            )
-        if new is None:
-            d.proof_notes = [*d.proof_notes, f"reference add-on: {log['outcome']}"]
-    d.reference_addon = log
+            retries.append({"options": over, "mu": float("nan"), "why": str(exc)})
+            continue
+        retries.append(
+            {"options": over, "mu": float(d2.mu_check_peak), "proven": _fully_proven(d2)}
+        )
+        if (not _fully_proven(d2), d2.mu_check_peak) < (not _fully_proven(d), d.mu_check_peak):
+            d = d2
+    if addon is not None:
+        log: dict = {"reference_aware_mu": float(d.mu_check_peak), "candidates": []}
+        if _fully_proven(d):
+            log["outcome"] = "not needed: the reference-aware design is proven"
+        else:
+            base_args = {k: args[k] for k in _SHARED_SETTINGS}
+            base_args.update(addon)
+            try:
+                base = design_feedback(model, **base_args)
+            except DesignInfeasible as exc:
+                base = None
+                log["outcome"] = f"the base design is infeasible: {exc}"
+            new = None if base is None else _best_addon(d, base, model, args, log, tone_rejection)
+            if new is not None:
+                log["outcome"] = (
+                    f"the base design (proof µ {base.mu_check_peak:.4f}, {base.K.nstates} "
+                    f"states) with a resonator at {ref:g} Hz (rate {log['rate_hz']:.3g} Hz): "
+                    f"proof µ {new.mu_check_peak:.4f}, |S(j2π·{ref:g})| "
+                    f"{new.S_at_reference:.4f}; the reference-aware design left µ "
+                    f"{log['reference_aware_mu']:.4f}"
+                )
+                d = new
+            elif base is not None:
+                tried = ", ".join(f"{c['mu']:.4f}" for c in log["candidates"]) or "none"
+                log["base_mu"] = float(base.mu_check_peak)
+                log["outcome"] = (
+                    f"not proven either way: reference-aware µ {log['reference_aware_mu']:.4f}; "
+                    f"the base design (µ {base.mu_check_peak:.4f}) with a resonator: {tried}"
+                )
+            if new is None:
+                d.proof_notes = [*d.proof_notes, f"reference add-on: {log['outcome']}"]
+        d.reference_addon = log
+    d.retries = retries
     d.seconds = time.perf_counter() - t0
     if args["require_proof"] and not _fully_proven(d):
         err = DesignInfeasible(
