@@ -289,3 +289,27 @@ def test_identified_two_modes_paper_weights_ship_the_full_order_controller():
     assert d.mu_check_peak < 0.85  # measured 0.768
     assert d.K.nstates > 4 and "reduction is not proven" in d.summary()["order_note"]
     assert d.K is d.K_full
+
+
+def test_retry_keeps_the_lower_mu_and_logs_each_try(model, W_m):
+    """An unproven design retried with other settings: both unproven (one H∞ solve each), the
+    lower µ is kept and every try is logged; a proven first design is not retried."""
+    kw = {"model_error": W_m, "w1": paper_w1_rolloff(100.0), "method": "mixsyn"}
+    plain = design_feedback(model, reference_hz=20.0, **kw)
+    other = design_feedback(model, reference_hz=20.0, wn=1e-2, **kw)
+    d = design_feedback(model, reference_hz=20.0, retry=[{"wn": 1e-2}], **kw)
+    assert not (plain.robust_performance_proven or other.robust_performance_proven)
+    assert len(d.retries) == 1 and d.retries[0]["options"] == {"wn": 1e-2}
+    assert d.retries[0]["mu"] == pytest.approx(other.mu_check_peak, rel=1e-9)
+    assert d.mu_check_peak == pytest.approx(min(plain.mu_check_peak, other.mu_check_peak))
+    assert "wn" in d.summary()["retries"]
+    proven = design_feedback(model, model_error=W_m, w1=paper_w1_rolloff(100.0), order=2)
+    again = design_feedback(
+        model, model_error=W_m, w1=paper_w1_rolloff(100.0), order=2, retry=[{"order": 1}]
+    )
+    assert proven.robust_performance_proven and again.retries == []
+    assert again.K.nstates == 2
+    with pytest.raises(ValueError, match="retry"):
+        design_feedback(model, method="mixsyn", retry="order")
+    with pytest.raises(ValueError, match="retry"):
+        design_feedback(model, method="mixsyn", retry=[{"retry": []}])
