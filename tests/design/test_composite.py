@@ -479,3 +479,27 @@ def test_inner_feedback_bad_input(outer_tones):
     # the coefficient export has no block for R: refused by name, not dropped silently
     with pytest.raises(ValueError, match="inner_feedback"):
         controller_parts(outer_tones)
+
+
+def test_a_high_order_feedback_runs_in_state_space(model, bench, paper_feedback, ff):
+    """A K of more than 10 states (full_order_fallback's K_full) runs as a state-space filter:
+    the paper K in series with 8 pole-zero pairs that cancel to 1e-9 (20 states) gives the same
+    closed loop as the paper K run as SOS (measured: y equal to 1.4e-9 µm)."""
+    from dataclasses import replace
+
+    import control
+
+    K_hi = control.ss(paper_feedback.K)
+    for a in np.logspace(1, 4, 8):
+        K_hi = K_hi * control.ss(control.tf([1.0, a], [1.0, a * (1 + 1e-9)]))
+    assert K_hi.nstates > 10
+    kw = {"feedforward_design": ff, "prefilter_hz": 250.0}
+    lo = design_composite(model, FS, feedback_design=paper_feedback, **kw)
+    hi = design_composite(model, FS, feedback_design=replace(paper_feedback, K=K_hi), **kw)
+    assert type(lo.feedback).__name__ == "SosFilter"
+    assert type(hi.feedback).__name__ == "StateSpaceFilter"
+    t = np.arange(2000) / FS
+    r = 40.0 + 20.0 * np.sin(2 * np.pi * 20.0 * t)
+    y_lo = simulate_closed_loop(bench, lo, r, FS, noise=False).y
+    y_hi = simulate_closed_loop(bench, hi, r, FS, noise=False).y
+    assert np.max(np.abs(y_hi - y_lo)) < 1e-7  # measured 1.4e-9

@@ -29,6 +29,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import control
 import numpy as np
 import scipy.linalg
 
@@ -334,7 +335,10 @@ def design_composite(
         sector = _sector(fb_design, k_h)
         # outer variant with a feed-forward: the tones run into Γ̂⁻¹'s target (R), K in volts
         split = variant == "outer" and feedforward
-        k_form = "ss" if anti_windup == "tracking" else "sos"  # a tracking gain needs A, B, C
+        # a tracking gain needs A, B, C; and a K of more than 10 states (full_order_fallback's
+        # K_full) stays in state space: its SOS from polynomial roots made a proven 25-state
+        # loop unstable when sampled (pole radius 1.067 on identified two_modes_disturbed)
+        k_form = "ss" if anti_windup == "tracking" or _states(K) > 10 else "sos"
         if tones:
             # resonant terms at the tones; in auto mode their bandwidth is halved until the
             # sampled loop holds over the sector too
@@ -534,6 +538,11 @@ def _discrete_feedback(K: Any, k_h: float, variant: str, fs: float, prewarp: flo
     # Resonant terms put poles at |z| = 1 − 4e-5, where the polynomial roots of an SOS
     # conversion lose them (one came out at |z| = 1 + 4e-4): such a K stays in state space.
     return synthesis.to_discrete(K_used, fs, method="tustin", prewarp_hz=prewarp, form=form)
+
+
+def _states(K: Any) -> int:
+    """Number of states of a python-control system (its order for a transfer function)."""
+    return int(control.ss(K).nstates)
 
 
 def _sector(fb_design: FeedbackDesign | None, k_h: float) -> tuple[float, float]:
