@@ -867,7 +867,7 @@ def _with_fallbacks(args: dict) -> FeedbackDesign:
     d = design_feedback(model, **plain)
     retries = []
     for over in retry:
-        if _fully_proven(d):
+        if _settled(d):
             break
         try:
             d2 = design_feedback(model, **{**plain, **over})
@@ -877,11 +877,15 @@ def _with_fallbacks(args: dict) -> FeedbackDesign:
         retries.append(
             {"options": over, "mu": float(d2.mu_check_peak), "proven": _fully_proven(d2)}
         )
-        if (not _fully_proven(d2), d2.mu_check_peak) < (not _fully_proven(d), d.mu_check_peak):
+        if _rank(d2) < _rank(d):
             d = d2
     if addon is not None:
-        log: dict = {"reference_aware_mu": float(d.mu_check_peak), "candidates": []}
-        if _fully_proven(d):
+        log: dict = {
+            "reference_aware_mu": float(d.mu_check_peak),
+            "reference_aware_states": int(d.K.nstates),
+            "candidates": [],
+        }
+        if _settled(d):
             log["outcome"] = "not needed: the reference-aware design is proven"
         else:
             base_args = {k: args[k] for k in _SHARED_SETTINGS}
@@ -892,13 +896,20 @@ def _with_fallbacks(args: dict) -> FeedbackDesign:
                 base = None
                 log["outcome"] = f"the base design is infeasible: {exc}"
             new = None if base is None else _best_addon(d, base, model, args, log, tone_rejection)
-            if new is not None:
+            if new is not None and _rank(new) >= _rank(d):
+                log["outcome"] = (
+                    f"proven with a resonator at {ref:g} Hz (µ {new.mu_check_peak:.4f}, "
+                    f"{new.K.nstates} states), not kept: the design has "
+                    f"{d.K.nstates} states, µ {d.mu_check_peak:.4f}"
+                )
+                new = d
+            elif new is not None:
                 log["outcome"] = (
                     f"the base design (proof µ {base.mu_check_peak:.4f}, {base.K.nstates} "
                     f"states) with a resonator at {ref:g} Hz (rate {log['rate_hz']:.3g} Hz): "
                     f"proof µ {new.mu_check_peak:.4f}, |S(j2π·{ref:g})| "
-                    f"{new.S_at_reference:.4f}; the reference-aware design left µ "
-                    f"{log['reference_aware_mu']:.4f}"
+                    f"{new.S_at_reference:.4f}; the reference-aware design: µ "
+                    f"{log['reference_aware_mu']:.4f} with {log['reference_aware_states']} states"
                 )
                 d = new
             elif base is not None:
@@ -908,7 +919,7 @@ def _with_fallbacks(args: dict) -> FeedbackDesign:
                     f"not proven either way: reference-aware µ {log['reference_aware_mu']:.4f}; "
                     f"the base design (µ {base.mu_check_peak:.4f}) with a resonator: {tried}"
                 )
-            if new is None:
+            if new is None and not _fully_proven(d):
                 d.proof_notes = [*d.proof_notes, f"reference add-on: {log['outcome']}"]
         d.reference_addon = log
     d.retries = retries
@@ -920,6 +931,17 @@ def _with_fallbacks(args: dict) -> FeedbackDesign:
         err.design = d
         raise err
     return d
+
+
+def _settled(d: FeedbackDesign) -> bool:
+    """Proven with the requested order (not a K_full that full_order_fallback shipped)."""
+    return _fully_proven(d) and not d.order_note
+
+
+def _rank(d: FeedbackDesign) -> tuple:
+    """Which of two designs to keep: a proven one, then fewer states, then the lower µ."""
+    proven = _fully_proven(d)
+    return (not proven, d.K.nstates if proven else 0, float(d.mu_check_peak))
 
 
 def _fully_proven(d: FeedbackDesign) -> bool:
@@ -1017,6 +1039,7 @@ def _with_controller(d, K, model, fs, sampled_gains, s_ref_max, source=None):
             "mu_peak": float(_rs_mu(d.P, K, d.blocks, d.omega).max()),
         },
         proof_notes=notes,
+        order_note="",
         structure_polish_mu={} if source is not d else d.structure_polish_mu,
         dk_seconds=d.dk_seconds + (source.dk_seconds if source is not d else 0.0),
         synthesis_creep=source.synthesis_creep,
