@@ -135,6 +135,8 @@ def run(model, label: str, designs, order: int | None, W_m=None, settings="bench
         print(f"    synthesis plant with the creep: {d.synthesis_creep}")
         if d.order_note:
             print(f"    order: {d.order_note}")
+        if d.retries:
+            print(f"    retried: {d.summary()['retries']}")
         if d.reference_addon:
             cands = "; ".join(
                 f"rate {c['rate_hz']:.3g} Hz: µ {c['mu']:.4f}"
