@@ -148,6 +148,7 @@ def run(model, label: str, designs, order: int | None, W_m=None, settings="bench
             )
         if s["proof_notes"]:
             print(f"    why not: {s['proof_notes']}")
+            print(f"    no K of any order reaches µ below {d.robust_performance_lower_bound():.4f}")
         ROWS.append(
             (
                 label,

@@ -313,3 +313,35 @@ def test_retry_keeps_the_lower_mu_and_logs_each_try(model, W_m):
         design_feedback(model, method="mixsyn", retry="order")
     with pytest.raises(ValueError, match="retry"):
         design_feedback(model, method="mixsyn", retry=[{"retry": []}])
+
+
+def test_lower_bound_is_the_rank_one_mu_and_below_every_design(model, W_m):
+    """With Δ_m = 0 the loop is rank one and µ = w_u|T| + c‖[w1 S; w2 K S]‖ exactly (measured:
+    to 9e-12 against the D-scaling bound); the mixed-sensitivity optimum under it bounds µ of
+    every K from below (0.669 on the paper model without W_m), and with w1 30× the bound
+    exceeds 1: the requirement is then infeasible for every K, and require_proof says so."""
+    from pms.synthesis import robust_performance_lower_bound
+
+    d = design_feedback(model, method="mixsyn")
+    w = d.omega_check[::40]
+    mu = closed_loop_mu(d.P, d.K, d.blocks, w)[0]
+    G = as_statespace(model.G_ev())
+    L = d.k_h * freqresp(G, w)[:, 0, 0] * freqresp(d.K, w)[:, 0, 0]
+    S = 1.0 / (1.0 + L)
+    w1 = freqresp(as_statespace(d.weights["w1"]), w)[:, 0, 0]
+    w2 = freqresp(as_statespace(d.weights["w2"]), w)[:, 0, 0]
+    KS = freqresp(d.K, w)[:, 0, 0] * S
+    c = np.sqrt(1 + d.weights["wr"] ** 2 + d.weights["wn"] ** 2)
+    rank_one = d.w_u * np.abs(L * S) + c * np.hypot(np.abs(w1 * S), np.abs(w2 * KS))
+    np.testing.assert_allclose(rank_one, mu, rtol=1e-8)
+    lb = d.robust_performance_lower_bound()
+    assert 0.6 < lb < 0.75  # measured 0.669
+    assert lb <= d.mu_check_peak
+    proven = design_feedback(model, model_error=W_m, w1=paper_w1_rolloff(100.0), order=2)
+    assert proven.robust_performance_lower_bound() <= proven.mu_check_peak
+    heavy = control.tf(d.weights["w1"]) * 30.0
+    assert robust_performance_lower_bound(G, d.k_h, d.w_u, heavy, paper_w2(), 0.1, 1e-4) > 1.0
+    with pytest.raises(DesignInfeasible, match="infeasible for every controller"):
+        design_feedback(model, method="mixsyn", w1=heavy, require_proof=True)
+    with pytest.raises(ValueError, match="k_h"):
+        robust_performance_lower_bound(G, -1.0, d.w_u, heavy, paper_w2(), 0.1, 1e-4)

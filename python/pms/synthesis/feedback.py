@@ -146,6 +146,7 @@ class FeedbackDesign:
     reference_addon: dict = field(default_factory=dict)
     order_note: str = ""
     retries: list = field(default_factory=list)
+    G_design: control.StateSpace | None = field(default=None, repr=False)
 
     def __setstate__(self, state: dict) -> None:
         # a pickle from before a field existed loads with that field's default
@@ -156,6 +157,20 @@ class FeedbackDesign:
                 elif f.default_factory is not MISSING:
                     state[f.name] = f.default_factory()
         self.__dict__.update(state)
+
+    def robust_performance_lower_bound(self) -> float:
+        """The least robust-performance µ that any controller can reach on this design's
+        structure and weights (:func:`pms.synthesis.bounds.robust_performance_lower_bound`,
+        one mixed-sensitivity H∞ solve): ≥ 1 means the requirement is infeasible for every K;
+        NaN when the design plant was not kept (a pickle from before it was)."""
+        if self.G_design is None:
+            return float("nan")
+        from .bounds import robust_performance_lower_bound
+
+        w = self.weights
+        return robust_performance_lower_bound(
+            self.G_design, self.k_h, self.w_u, w["w1"], w["w2"], w["wr"], w["wn"]
+        )
 
     def summary(self) -> dict:
         """The design's figures for a report: γ, robust-performance µ, method, design margins
@@ -760,6 +775,7 @@ def design_feedback(
         },
         method=method,
         P=P,
+        G_design=G_design,
         omega=omega_check,
         mu=mu,
         robust_stability={
@@ -807,7 +823,9 @@ def design_feedback(
             design = full
             rp, rsp, sampled, notes = True, True, full.sampled, []
     if require_proof and not (rp and rsp and sampled["all_stable"]):
-        err = DesignInfeasible("design_feedback: the requirement is not met: " + "; ".join(notes))
+        err = DesignInfeasible(
+            "design_feedback: the requirement is not met: " + "; ".join(notes) + _bound_note(design)
+        )
         err.design = design  # the unproven design, for inspection
         raise err
     return design
@@ -926,11 +944,26 @@ def _with_fallbacks(args: dict) -> FeedbackDesign:
     d.seconds = time.perf_counter() - t0
     if args["require_proof"] and not _fully_proven(d):
         err = DesignInfeasible(
-            "design_feedback: the requirement is not met: " + "; ".join(d.proof_notes)
+            "design_feedback: the requirement is not met: "
+            + "; ".join(d.proof_notes)
+            + _bound_note(d)
         )
         err.design = d
         raise err
     return d
+
+
+def _bound_note(d: FeedbackDesign) -> str:
+    """What no controller can beat on d's structure, for an error message."""
+    try:
+        lb = d.robust_performance_lower_bound()
+    except (ValueError, DesignInfeasible):
+        return ""
+    if not np.isfinite(lb):
+        return ""
+    if lb >= 1.0:
+        return f"; infeasible for every controller: µ ≥ {lb:.4f} (a lower bound for any K)"
+    return f"; no controller can reach µ below {lb:.4f} (a lower bound for any K)"
 
 
 def _settled(d: FeedbackDesign) -> bool:
