@@ -632,8 +632,6 @@ def design_feedback(
     n_polish = 2000 if len(sblocks) == 2 else 600
     omega, omega_check = _grids(reference_hz, omega, omega_check, n_polish)
     omega_proof = _proof_grid(reference_hz, omega_proof)
-    nunc = len(blocks) - 1  # the uncertainty channels (Δ_u[, Δ_m]) come first
-    rs_blocks = blocks[:-1]
     # a higher D-scale order lowers µ of K_full but makes K_full harder to reduce: reduce each
     # candidate and keep the one whose *reduced* controller has the smallest µ
     t_dk = time.perf_counter()
@@ -649,15 +647,13 @@ def design_feedback(
     fulls = [K_full] + [c.K_full for c in sorted(cands, key=lambda c: c.mu_full)]
     fulls = [k for i, k in enumerate(fulls) if all(k is not q for q in fulls[:i])][:3]
     gamma, history = best.source.gamma, best.source.history
-    gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
+    gains = _loop_gains(hg)
 
     def rs_mu(Kc, w=omega_check, plant=None):
-        if plant is None:  # the synthesis plant's uncertainty block(s)
-            n_s = len(sblocks) - 1
-            M = freqresp(lft_lower(Ps, Kc, 1, 1), w)[:, :n_s, :n_s]
-            return mu_upper_bound(M, sblocks[:-1])[0]
-        M = freqresp(lft_lower(plant, Kc, 1, 1), w)[:, :nunc, :nunc]
-        return mu_upper_bound(M, rs_blocks)[0]
+        # the synthesis plant's uncertainty block(s) by default, else ``plant``'s (P's)
+        if plant is None:
+            return _rs_mu(Ps, Kc, sblocks, w)
+        return _rs_mu(plant, Kc, blocks, w)
 
     # robust performance µ ≥ robust stability µ, but when it is above 1 anyway (the
     # reference-aware weight) lowering it can spend the stability margin: a polish step must
@@ -898,48 +894,7 @@ def _with_fallbacks(args: dict) -> FeedbackDesign:
         if _rank(d2) < _rank(d):
             d = d2
     if addon is not None:
-        log: dict = {
-            "reference_aware_mu": float(d.mu_check_peak),
-            "reference_aware_states": int(d.K.nstates),
-            "candidates": [],
-        }
-        if _settled(d):
-            log["outcome"] = "not needed: the reference-aware design is proven"
-        else:
-            base_args = {k: args[k] for k in _SHARED_SETTINGS}
-            base_args.update(addon)
-            try:
-                base = design_feedback(model, **base_args)
-            except DesignInfeasible as exc:
-                base = None
-                log["outcome"] = f"the base design is infeasible: {exc}"
-            new = None if base is None else _best_addon(d, base, model, args, log, tone_rejection)
-            if new is not None and _rank(new) >= _rank(d):
-                log["outcome"] = (
-                    f"proven with a resonator at {ref:g} Hz (µ {new.mu_check_peak:.4f}, "
-                    f"{new.K.nstates} states), not kept: the design has "
-                    f"{d.K.nstates} states, µ {d.mu_check_peak:.4f}"
-                )
-                new = d
-            elif new is not None:
-                log["outcome"] = (
-                    f"the base design (proof µ {base.mu_check_peak:.4f}, {base.K.nstates} "
-                    f"states) with a resonator at {ref:g} Hz (rate {log['rate_hz']:.3g} Hz): "
-                    f"proof µ {new.mu_check_peak:.4f}, |S(j2π·{ref:g})| "
-                    f"{new.S_at_reference:.4f}; the reference-aware design: µ "
-                    f"{log['reference_aware_mu']:.4f} with {log['reference_aware_states']} states"
-                )
-                d = new
-            elif base is not None:
-                tried = ", ".join(f"{c['mu']:.4f}" for c in log["candidates"]) or "none"
-                log["base_mu"] = float(base.mu_check_peak)
-                log["outcome"] = (
-                    f"not proven either way: reference-aware µ {log['reference_aware_mu']:.4f}; "
-                    f"the base design (µ {base.mu_check_peak:.4f}) with a resonator: {tried}"
-                )
-            if new is None and not _fully_proven(d):
-                d.proof_notes = [*d.proof_notes, f"reference add-on: {log['outcome']}"]
-        d.reference_addon = log
+        d = _with_reference_addon(d, model, args, addon, tone_rejection)
     d.retries = retries
     d.seconds = time.perf_counter() - t0
     if args["require_proof"] and not _fully_proven(d):
@@ -950,6 +905,58 @@ def _with_fallbacks(args: dict) -> FeedbackDesign:
         )
         err.design = d
         raise err
+    return d
+
+
+def _with_reference_addon(d, model, args, addon, tone_rejection) -> FeedbackDesign:
+    """``d``, or the base design (``addon`` its keywords, the shared settings ``args``') with a
+    resonator at the reference when that is proven with fewer states (``_best_addon``);
+    ``reference_addon`` on the result logs what was tried and the outcome."""
+    ref = args["reference_hz"]
+    log: dict = {
+        "reference_aware_mu": float(d.mu_check_peak),
+        "reference_aware_states": int(d.K.nstates),
+        "candidates": [],
+    }
+    d.reference_addon = log
+    if _settled(d):
+        log["outcome"] = "not needed: the reference-aware design is proven"
+        return d
+    base_args = {k: args[k] for k in _SHARED_SETTINGS}
+    base_args.update(addon)
+    try:
+        base = design_feedback(model, **base_args)
+    except DesignInfeasible as exc:
+        log["outcome"] = f"the base design is infeasible: {exc}"
+        base = new = None
+    else:
+        new = _best_addon(d, base, model, args, log, tone_rejection)
+    if new is not None and _rank(new) < _rank(d):
+        log["outcome"] = (
+            f"the base design (proof µ {base.mu_check_peak:.4f}, {base.K.nstates} "
+            f"states) with a resonator at {ref:g} Hz (rate {log['rate_hz']:.3g} Hz): "
+            f"proof µ {new.mu_check_peak:.4f}, |S(j2π·{ref:g})| "
+            f"{new.S_at_reference:.4f}; the reference-aware design: µ "
+            f"{log['reference_aware_mu']:.4f} with {log['reference_aware_states']} states"
+        )
+        new.reference_addon = log
+        return new
+    if new is not None:
+        log["outcome"] = (
+            f"proven with a resonator at {ref:g} Hz (µ {new.mu_check_peak:.4f}, "
+            f"{new.K.nstates} states), not kept: the design has "
+            f"{d.K.nstates} states, µ {d.mu_check_peak:.4f}"
+        )
+        return d
+    if base is not None:
+        tried = ", ".join(f"{c['mu']:.4f}" for c in log["candidates"]) or "none"
+        log["base_mu"] = float(base.mu_check_peak)
+        log["outcome"] = (
+            f"not proven either way: reference-aware µ {log['reference_aware_mu']:.4f}; "
+            f"the base design (µ {base.mu_check_peak:.4f}) with a resonator: {tried}"
+        )
+    if not _fully_proven(d):
+        d.proof_notes = [*d.proof_notes, f"reference add-on: {log['outcome']}"]
     return d
 
 
@@ -1033,7 +1040,7 @@ def _with_controller(d, K, model, fs, sampled_gains, s_ref_max, source=None):
     cover = d.weights.get("w_cover") is not None
     Ps = d.P_synthesis if d.P_synthesis is not None else d.P
     sblocks = PIEZO_BLOCKS if cover else d.blocks
-    gains = np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
+    gains = _loop_gains(hg)
     mu = closed_loop_mu(Ps, K, sblocks, d.omega, check_stability=False)[0]
     proof = _prove(
         d.P,
@@ -1081,6 +1088,12 @@ def _with_controller(d, K, model, fs, sampled_gains, s_ref_max, source=None):
     if not all(stable):
         new.robust_performance_proven = False
     return new, ""
+
+
+def _loop_gains(hg: HysteresisGain) -> np.ndarray:
+    """The hysteresis gains a K must stabilise the continuous loop at: 1 % of k_min, then 9
+    across the sector [k_min, k_max]."""
+    return np.concatenate([[0.01 * hg.k_min], np.linspace(hg.k_min, hg.k_max, 9)])
 
 
 def _rs_mu(P, K, blocks, w) -> np.ndarray:
