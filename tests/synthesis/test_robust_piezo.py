@@ -261,14 +261,11 @@ def test_a_pickle_from_before_a_field_existed_loads_with_its_default(model):
     assert again.summary() == old.summary()
 
 
-@pytest.mark.slow
-def test_identified_two_modes_paper_weights_ship_the_full_order_controller():
+@pytest.fixture(scope="module")
+def two_modes_identified():
     """two_modes_disturbed identified from its own recording (as benches/bench_robust.py does:
-    noise seeds 1001, 1002, …) with its own W_m: the 4-state reductions of the paper-weights
-    D-K are not proven (µ 1.60), the full-order K is (measured µ 0.768, 25 states, |S(20 Hz)|
-    0.040), and ``full_order_fallback`` (in ROBUST_DESIGNS) ships it and says why. ≈ 3 min."""
+    noise seeds 1001, 1002, …), with its own W_m."""
     from pms.identify import identify
-    from pms.synthesis import robust_design_options
 
     bench = pms.benches.named()["two_modes_disturbed"]
     calls = [0]
@@ -277,18 +274,89 @@ def test_identified_two_modes_paper_weights_ship_the_full_order_controller():
         calls[0] += 1
         return bench.simulate(np.asarray(u, float), 20000.0, noise=True, seed=1000 + calls[0])
 
-    ident = identify(play, 20000.0, u_min=float(bench.u_min), u_max=float(bench.u_max))
-    d = design_feedback(
-        ident.model,
-        model_error=ident.W_m,
-        model_error_base="model",
-        **robust_design_options(None),
-    )
+    return identify(play, 20000.0, u_min=float(bench.u_min), u_max=float(bench.u_max))
+
+
+@pytest.mark.slow
+def test_identified_two_modes_paper_weights_ship_the_full_order_controller(
+    two_modes_identified,
+):
+    """Without the rank-one retry: the 4-state reductions of the paper-weights D-K are not
+    proven (µ 1.60), the full-order K is (measured µ 0.768, 25 states, |S(20 Hz)| 0.040), and
+    ``full_order_fallback`` (in ROBUST_DESIGNS) ships it and says why. ≈ 3 min."""
+    from pms.synthesis import robust_design_options
+
+    opts = robust_design_options(None)
+    opts.pop("retry")
+    ident = two_modes_identified
+    d = design_feedback(ident.model, model_error=ident.W_m, model_error_base="model", **opts)
     assert d.robust_performance_proven and d.robust_stability_proven
     assert d.sampled_gain_range_stable and d.margins["S_20hz"] <= 0.12
     assert d.mu_check_peak < 0.85  # measured 0.768
     assert d.K.nstates > 4 and "reduction is not proven" in d.summary()["order_note"]
     assert d.K is d.K_full
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "f_ref, states, mu_max, s20_max, s_ref_max",
+    # measured: µ 0.972, |S(20 Hz)| 0.064; 600 Hz: µ 0.932, |S(20)| 0.056, |S(600)| 0.026
+    [(None, 4, 0.99, 0.08, None), (600.0, 8, 0.96, 0.07, 0.035)],
+)
+def test_identified_two_modes_rank_one_retry_proves_the_requested_order(
+    two_modes_identified, f_ref, states, mu_max, s20_max, s_ref_max
+):
+    """The shipped settings on the member where D-K stalls (paper weights: 4-state reductions
+    µ 1.6–1.7; 600 Hz: D-K on order-2 and order-4 D-scales ends at µ ≈ 1.5): the rank-one
+    retry proves the requested order, and the retries say which one did. ≈ 3 / 8 min."""
+    from pms.synthesis import robust_design_options
+
+    ident = two_modes_identified
+    d = design_feedback(
+        ident.model,
+        model_error=ident.W_m,
+        model_error_base="model",
+        **robust_design_options(f_ref),
+    )
+    assert d.robust_performance_proven and d.robust_stability_proven
+    assert d.sampled_gain_range_stable and not d.order_note
+    assert d.method == "rank_one" and d.retries[-1]["options"] == {"method": "rank_one"}
+    assert d.K.nstates == states and d.mu_check_peak < mu_max
+    assert d.margins["S_20hz"] <= s20_max
+    if f_ref is not None:
+        assert d.S_at_reference <= s_ref_max
+
+
+def test_rank_one_synthesis_bounds_mu_by_sqrt2_gamma(model, W_m):
+    """µ of the rank-one loop lies between the closed loop's 2-norm and √2 times it at every
+    frequency (600 Hz reference weight: µ / ‖CL‖ measured 1.0000 … 1.4141, both ends reached;
+    µ 0.715 against √2 γ = 0.717), so µ ≤ √2 γ; as a design
+    method it proves the paper model with the stand-in W_m in 4 states (measured µ 0.870,
+    0.814 with the structure polish; its K_full 0.9386 against √2 γ = 0.9407)."""
+    from pms.synthesis import rank_one_synthesis, reference_weight
+
+    hg = hysteresis_gain(model.hysteresis, model.u_min, model.u_max, min_excursion=0.25)
+    G = design_G(model)
+    w1 = control.tf(paper_w1_rolloff(100.0)) + reference_weight(600.0, 20.0, 0.001)
+    r = rank_one_synthesis(G, hg.k_h, hg.w_u, w1, paper_w2(), 0.1, 1e-4)
+    P = piezo_plant(G, hg.k_h, hg.w_u, w1, paper_w2(), 0.1, 1e-4)
+    w = 2 * np.pi * np.concatenate([np.logspace(-2, 5, 300), np.linspace(590, 610, 41)])
+    mu = closed_loop_mu(P, r.K, PIEZO_BLOCKS, w)[0]
+    two_norm = np.linalg.norm(freqresp(r.CL, w)[:, :, 0], axis=1)
+    assert np.all(mu >= two_norm * (1 - 1e-8))
+    assert np.all(mu <= np.sqrt(2) * two_norm * (1 + 1e-8))
+    assert mu.max() <= np.sqrt(2) * r.gamma
+    d = design_feedback(
+        model, model_error=W_m, w1=paper_w1_rolloff(100.0), method="rank_one", order=4
+    )
+    assert d.robust_performance_proven and d.sampled_gain_range_stable
+    assert d.K.nstates == 4 and d.mu_check_peak < 0.9
+    assert d.mu_peak_full <= np.sqrt(2) * d.gamma
+    with pytest.raises(ValueError, match="method"):
+        design_feedback(model, method="rank-one")
+    with pytest.raises(ValueError, match="w_T"):
+        two = control.ss([], [], [], [[1.0], [1.0]])
+        rank_one_synthesis(G, hg.k_h, two, w1, paper_w2(), 0.1, 1e-4)
 
 
 def test_retry_keeps_the_lower_mu_and_logs_each_try(model, W_m):

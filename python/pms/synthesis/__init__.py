@@ -12,11 +12,12 @@ python-control gives H∞ synthesis over SLICOT; the structured singular value a
   interconnection.py, with the hysteresis sector of sector.py and the weights of weights.py.
 * :func:`model_error_bound` — a stable minimum-phase W_m(s) bounding a relative model error;
   :func:`standin_model_error` the identified-like stand-in envelope used in development.
-* :func:`robust_performance_lower_bound` — the least µ any controller can reach (bounds.py).
+* :func:`robust_performance_lower_bound` — the least µ any controller can reach, and
+  :func:`rank_one_synthesis` a controller with µ ≤ √2 γ from the same problem (bounds.py).
 * :func:`to_discrete` — Tustin hand-off to the Rust ``SosFilter`` / ``StateSpaceFilter``.
 """
 
-from .bounds import robust_performance_lower_bound
+from .bounds import rank_one_synthesis, robust_performance_lower_bound
 from .discrete import to_discrete
 from .dk import DKResult, closed_loop_mu, dk_iteration, fit_scale, freqresp
 from .feedback import ROBUST_DESIGNS, FeedbackDesign, design_feedback, robust_design_options
@@ -54,6 +55,7 @@ __all__ = [
     "piezo_blocks",
     "piezo_plant",
     "polish_controller",
+    "rank_one_synthesis",
     "reduce",
     "reference_weight",
     "robust_design_options",

@@ -18,6 +18,7 @@ import numpy as np
 from pms.errors import DesignInfeasible
 from pms.lti.analysis import loop_margins
 
+from .bounds import rank_one_synthesis
 from .dk import check_omega, closed_loop_mu, dk_iteration, freqresp
 from .hinf import as_statespace, hinf, lft_lower
 from .interconnection import PIEZO_BLOCKS, piezo_blocks, piezo_plant
@@ -47,6 +48,10 @@ _ROBUST_COMMON: dict = {
     "synthesis_creep": (True, False),
     "full_order_fallback": True,
 }
+#: when D-K does not prove the requested order: the rank-one mixed-sensitivity controller
+#: (``method="rank_one"``, µ ≤ √2 γ; identified two_modes_disturbed, paper weights: D-K's
+#: 4-state reductions µ 1.72, this one proves 4 states at 0.972; 600 Hz: D-K µ 1.48, this 0.932)
+_RANK_ONE_RETRY: dict = {"method": "rank_one"}
 #: the reference-aware designs add a resonant term to w1 and iterate D-K on order-2 D-scales
 _ROBUST_REFERENCE: dict = {
     **_ROBUST_COMMON,
@@ -54,13 +59,17 @@ _ROBUST_REFERENCE: dict = {
     "max_iter": 10,
     "dk_options": {"patience": 3},
     # when that D-K does not prove, D-K on order-4 D-scales (identified delay_2_mode, 600 Hz:
-    # µ 1.532 → 0.9685, 8 states), then the paper-weights design with a resonator at the
-    # reference (``reference_addon``; delay_2_mode 20 Hz: µ 1.195 → 0.9425, 6 states)
-    "retry": [{"d_orders": (4,), "max_iter": 12, "dk_options": {"patience": 4}}],
+    # µ 1.532 → 0.9685, 8 states), then the rank-one controller (two_modes_disturbed, 600 Hz),
+    # then the paper-weights design with a resonator at the reference (``reference_addon``;
+    # delay_2_mode 20 Hz: µ 1.195 → 0.9425, 6 states)
+    "retry": [
+        {"d_orders": (4,), "max_iter": 12, "dk_options": {"patience": 4}},
+        _RANK_ONE_RETRY,
+    ],
     "reference_addon": {"order": 4, **_ROBUST_COMMON},
 }
 ROBUST_DESIGNS: dict = {
-    None: {"order": 4, **_ROBUST_COMMON},
+    None: {"order": 4, **_ROBUST_COMMON, "retry": [_RANK_ONE_RETRY]},
     # orders: the smallest that prove µ < 1 on the identified paper bench and narrow_density,
     # each with its own W_m (benches/bench_robust.py --identified paper,narrow_density --order N;
     # proof µ, paper bench 20 Hz: 4 states 1.470, 5 0.756, 6 0.756, 7 0.668; 600 Hz: 4 1.047,
@@ -240,11 +249,13 @@ _N_ITERATES, _ITERATE_SPREAD = 5, 1.2
 
 
 def _synthesise(
-    P, method, omega, max_iter, d_orders, progress, blocks, dk_options=None
+    P, method, omega, max_iter, d_orders, progress, blocks, dk_options=None, loop=None
 ) -> list[_Candidate]:
-    """K_full candidates: one D-K run per D-scale order, or one H∞ (mixsyn) solve."""
-    if method == "mixsyn":
-        r = hinf(P, 1, 1)
+    """K_full candidates: one D-K run per D-scale order, or one H∞ solve: on P (mixsyn), or
+    the rank-one mixed-sensitivity problem of ``loop`` = (G, k_h, w_T, w1, w2, wr, wn)
+    (rank_one, :func:`~pms.synthesis.bounds.rank_one_synthesis`)."""
+    if method in ("mixsyn", "rank_one"):
+        r = hinf(P, 1, 1) if method == "mixsyn" else rank_one_synthesis(*loop)
         mu_full = float(closed_loop_mu(P, r.K, blocks, omega, check_stability=False)[0].max())
         first = {
             "iteration": 1,
@@ -433,11 +444,17 @@ def design_feedback(
     it, else ``model.G()``; the margins and the robust-stability scan use the full ``model.G()``.
     ``method="dk"`` runs µ-synthesis (:func:`dk_iteration`) once per D-scale order in
     ``d_orders``; ``"mixsyn"`` one H∞ synthesis on the same plant (all channels lumped in one
-    full block). Each K_full is reduced to ≤ ``order`` states (modes above ``fast_hz``
+    full block); ``"rank_one"`` one H∞ synthesis of [c·w1 S; c·w2 K S; W·T] with W the weight
+    of the synthesis plant's one uncertainty block (the cover W_c with a model error, else
+    w_u; :func:`~pms.synthesis.bounds.rank_one_synthesis`): the loop is rank one, so its µ is
+    at most √2 γ. Where D-K stalls (its first step is the full-block H∞ design) this K is often
+    far better: identified two_modes_disturbed, 600 Hz reference: D-K µ 1.48, rank_one 0.932
+    with 8 states. Each K_full is reduced to ≤ ``order`` states (modes above ``fast_hz``
     residualised first, then balanced truncation keeping DC, and a |T|-weighted refit), and the
     reduced controller with the smallest robust-performance µ is kept with its K_full. With
-    ``polish`` (default: for ``method="dk"`` only, so that "mixsyn" stays plain H∞) its poles, zeros and gain are then tuned (order kept) to lower µ on the dense
-    grid ``omega_check`` (:func:`~pms.synthesis.polish.polish_controller`), accepting only
+    ``polish`` (default: for ``"dk"`` and ``"rank_one"``, so that "mixsyn" stays plain H∞)
+    its poles, zeros and gain are then tuned (order kept) to lower µ on the dense grid
+    ``omega_check`` (:func:`~pms.synthesis.polish.polish_controller`), accepting only
     steps that keep the loop stable for every slope in [0.01 k_min, k_max] with the full G and
     the robust-stability µ below max(0.8, that of the reduction).
 
@@ -542,8 +559,8 @@ def design_feedback(
     if reference_addon is not None or retry:
         return _with_fallbacks(args)
     t_start = time.perf_counter()
-    if method not in ("dk", "mixsyn"):
-        raise ValueError(f"method must be 'dk' or 'mixsyn', got {method!r}")
+    if method not in ("dk", "mixsyn", "rank_one"):
+        raise ValueError(f"method must be 'dk', 'mixsyn' or 'rank_one', got {method!r}")
     if not isinstance(order, (int, np.integer)) or order < 1:
         raise ValueError(f"order must be a positive integer, got {order!r}")
     for v, nm in ((wr, "wr"), (wn, "wn"), (fs, "fs"), (s_ref_max, "s_ref_max")):
@@ -636,7 +653,9 @@ def design_feedback(
     # candidate and keep the one whose *reduced* controller has the smallest µ
     t_dk = time.perf_counter()
     best: _Reduced | None = None
-    cands = _synthesise(Ps, method, omega, max_iter, d_orders, progress, sblocks, dk_options)
+    # the one uncertainty block of the synthesis plant's loop: the cover W_c, or w_u
+    loop = (G_syn, hg.k_h, hg.w_u if W_c is None else W_c, *pw)
+    cands = _synthesise(Ps, method, omega, max_iter, d_orders, progress, sblocks, dk_options, loop)
     for cand in cands:
         K, mu = _best_reduction(Ps, cand.K_full, order, omega, G_syn, hg.k_h, fast_hz, sblocks)
         if best is None or mu.max() < best.mu.max():
@@ -666,7 +685,7 @@ def design_feedback(
         )
 
     if polish is None:
-        polish = method == "dk"
+        polish = method != "mixsyn"
     if polish and np.isfinite(mu.max()):
         try:
             K, mu = polish_controller(Ps, K, sblocks, omega_check, extra_stable=acceptable)
