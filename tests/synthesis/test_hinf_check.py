@@ -190,10 +190,15 @@ def test_robust_design_options_are_the_shipped_settings():
     assert ROBUST_DESIGNS[600.0]["dk_options"]["patience"] == 3
     assert "reference_hz" not in robust_design_options(None)
     # the reference-aware designs fall back on the paper-weights design with a resonator
+    # (without the retry: a base design takes none), and every design retries with rank_one
     for f in (20, 600):
         assert robust_design_options(f)["reference_addon"] == {
-            k: v for k, v in ROBUST_DESIGNS[None].items()
+            k: v for k, v in ROBUST_DESIGNS[None].items() if k != "retry"
         }
+    for f in (None, 20, 600):
+        assert robust_design_options(f)["retry"][-1] == {"method": "rank_one"}
+    o["retry"][-1]["method"] = "dk"  # a copy
+    assert ROBUST_DESIGNS[600.0]["retry"][-1] == {"method": "rank_one"}
     assert "reference_addon" not in robust_design_options(None)
     with pytest.raises(ValueError, match="no robust design"):
         robust_design_options(100.0)
