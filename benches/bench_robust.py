@@ -116,7 +116,8 @@ def run(model, label: str, designs, order: int | None, W_m=None, settings="bench
         fref = d.reference_hz
         sref = f"  |S(f_ref={fref:g})| {d.S_at_reference:.4f}" if fref else ""
         lo, hi = s["sampled_stable_range"]
-        print(f"[{label} / {name}] D-K µ per iteration: {hist} (γ {d.gamma:.4f})")
+        how = {"dk": "D-K µ per iteration", "mixsyn": "H∞ µ", "rank_one": "rank-one H∞ µ"}
+        print(f"[{label} / {name}] {how[d.method]}: {hist} (γ {d.gamma:.4f})")
         print(
             f"    µ polish grid {d.mu_peak:.4f} (cover), dense grid {d.mu_check_peak:.4f} "
             f"(3 blocks, {s['n_check']} pts), RS {d.mu_rs_check_peak:.4f}, K_full "
