@@ -195,8 +195,12 @@ def test_robust_design_options_are_the_shipped_settings():
         assert robust_design_options(f)["reference_addon"] == {
             k: v for k, v in ROBUST_DESIGNS[None].items() if k != "retry"
         }
-    for f in (None, 20, 600):
+    for f in (None, 600):
         assert robust_design_options(f)["retry"][-1] == {"method": "rank_one"}
+    assert robust_design_options(20)["retry"][-2:] == [
+        {"method": "rank_one"},
+        {"method": "rank_one", "order": 8},
+    ]
     o["retry"][-1]["method"] = "dk"  # a copy
     assert ROBUST_DESIGNS[600.0]["retry"][-1] == {"method": "rank_one"}
     assert "reference_addon" not in robust_design_options(None)

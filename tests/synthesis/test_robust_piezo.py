@@ -300,15 +300,18 @@ def test_identified_two_modes_paper_weights_ship_the_full_order_controller(
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "f_ref, states, mu_max, s20_max, s_ref_max",
-    # measured: µ 0.972, |S(20 Hz)| 0.064; 600 Hz: µ 0.932, |S(20)| 0.056, |S(600)| 0.026
-    [(None, 4, 0.99, 0.08, None), (600.0, 8, 0.96, 0.07, 0.035)],
+    # measured: µ 0.972, |S(20 Hz)| 0.064; 600 Hz: µ 0.932, |S(20)| 0.056, |S(600)| 0.026;
+    # 20 Hz (the 8-state retry): µ 0.871, |S(20)| 0.0175
+    [(None, 4, 0.99, 0.08, None), (600.0, 8, 0.96, 0.07, 0.035), (20.0, 8, 0.9, 0.025, 0.025)],
 )
 def test_identified_two_modes_rank_one_retry_proves_the_requested_order(
     two_modes_identified, f_ref, states, mu_max, s20_max, s_ref_max
 ):
     """The shipped settings on the member where D-K stalls (paper weights: 4-state reductions
     µ 1.6–1.7; 600 Hz: D-K on order-2 and order-4 D-scales ends at µ ≈ 1.5): the rank-one
-    retry proves the requested order, and the retries say which one did. ≈ 3 / 8 min."""
+    retry proves the requested order, and the retries say which one did; at 20 Hz no 5-state
+    controller is proven and the 8-state rank-one retry replaces a 25-state K_full. ≈ 3 / 6 /
+    12 min."""
     from pms.synthesis import robust_design_options
 
     ident = two_modes_identified
@@ -320,7 +323,7 @@ def test_identified_two_modes_rank_one_retry_proves_the_requested_order(
     )
     assert d.robust_performance_proven and d.robust_stability_proven
     assert d.sampled_gain_range_stable and not d.order_note
-    assert d.method == "rank_one" and d.retries[-1]["options"] == {"method": "rank_one"}
+    assert d.method == "rank_one" and d.retries[-1]["options"]["method"] == "rank_one"
     assert d.K.nstates == states and d.mu_check_peak < mu_max
     assert d.margins["S_20hz"] <= s20_max
     if f_ref is not None:

@@ -75,7 +75,16 @@ ROBUST_DESIGNS: dict = {
     # proof µ, paper bench 20 Hz: 4 states 1.470, 5 0.756, 6 0.756, 7 0.668; 600 Hz: 4 1.047,
     # 5 1.047, 6 0.753, 8 0.767; narrow_density 20 Hz: 5 0.874; 600 Hz: 6 1.378, 7 1.378,
     # 8 0.861 — its D-K stalls at 1.38 below 8 states)
-    20.0: {"reference_gain": 25.0, "reference_zeta": 0.002, "order": 5, **_ROBUST_REFERENCE},
+    20.0: {
+        "reference_gain": 25.0,
+        "reference_zeta": 0.002,
+        "order": 5,
+        **_ROBUST_REFERENCE,
+        # last, the rank-one controller with 8 states (identified two_modes_disturbed: no
+        # 5-state reduction is proven, D-K's 7.1, rank-one's 1.75, 6 states 51.7; 8 states
+        # prove µ 0.871 where K_full needs 25)
+        "retry": [*_ROBUST_REFERENCE["retry"], {**_RANK_ONE_RETRY, "order": 8}],
+    },
     600.0: {"reference_gain": 20.0, "reference_zeta": 0.001, "order": 8, **_ROBUST_REFERENCE},
 }
 
