@@ -37,10 +37,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="noise seed (default: 0)")
     p.add_argument(
         "--method",
-        choices=("auto", "dk", "mixsyn"),
+        choices=("auto", "dk", "mixsyn", "rank_one"),
         default="auto",
-        help="feedback synthesis: D-K iteration (the paper), one H∞ solve, or auto = dk on the "
-        "paper bench and mixsyn on the family members (default: auto)",
+        help="feedback synthesis: D-K iteration (the paper), one H∞ solve, one rank-one "
+        "mixed-sensitivity H∞ solve (µ ≤ √2 γ), or auto = dk on the paper bench and mixsyn on "
+        "the family members (default: auto)",
     )
     p.add_argument(
         "--nominal",

@@ -191,7 +191,8 @@ def reproduce(
     identify: True or None (default) — design on ``identify_model`` of the bench; False —
         design on the nominal paper model.
     method: the feedback synthesis ("dk" = D-K iteration, the paper; "mixsyn" = one H∞
-        mixed-sensitivity solve, faster).
+        mixed-sensitivity solve, faster; "rank_one" = one H∞ solve whose µ is at most √2 γ,
+        see ``design_feedback``).
     duration_scale: shortens (or lengthens) every run, e.g. for a quick check.
     out: a directory to write report.json, report.md and the figures into.
     progress: called with a short message at each stage (the CLI prints them).
@@ -795,10 +796,10 @@ def reproduce_family(
     bench) and each bench's own report in ``out/<name>/`` (figures for the first bench only,
     with ``figures``). Raises whatever a bench's identification or design raises.
 
-    method: the feedback synthesis, "dk" or "mixsyn" for every bench, or "auto" (default): D-K
-    iteration (the paper's) on the paper bench and one H∞ mixed-sensitivity solve on the family
-    members, which keeps the whole run within about three minutes on two cores (each bench's
-    report says which it used).
+    method: the feedback synthesis, "dk", "mixsyn" or "rank_one" for every bench, or "auto"
+    (default): D-K iteration (the paper's) on the paper bench and one H∞ mixed-sensitivity
+    solve on the family members, which keeps the whole run within about three minutes on two
+    cores (each bench's report says which it used).
     model_error: as for :func:`reproduce` (each bench's identified W_m in its designs).
     jobs: benches run in that many worker processes at once (1: in this process). With
     jobs > 1 the workers print their progress to stderr themselves (``progress`` is called
