@@ -1,4 +1,4 @@
-"""A lower bound on the robust-performance µ that holds for every controller.
+"""The piezo loop's rank-one µ: a lower bound for every controller, and a controller from it.
 
 With Δ_m = 0, the structure diag(Δ_u, Δ_P) of :func:`~pms.synthesis.piezo_plant` closes a
 single SISO loop: every exogenous input reaches e_m through S, and every output is a multiple
@@ -80,9 +80,8 @@ def mixed_sensitivity_plant(G, k_h: float, w_T, w1, w2, wr: float, wn: float):
         if not (np.isfinite(v) and v >= 0):
             raise ValueError(f"{nm} must be a finite number ≥ 0, got {v!r}")
     c = float(np.sqrt(1.0 + wr**2 + wn**2))
-    Gk = control.ss(k_h * G)
     blocks = [
-        control.ss(Gk.A, Gk.B, Gk.C, Gk.D, inputs="u", outputs="yg", name="G"),
+        _named(k_h * G, "u", "yg", "G"),
         _named(_ss(w1, "w1") * c, "e", "z1", "W1"),
         _named(_ss(w2, "w2") * c, "u", "z2", "W2"),
         _named(_ss(w_T, "w_T"), "yg", "z3", "WT"),
